@@ -257,3 +257,20 @@ def _touching_now(sim):
     d = naive.min_image(sim.positions[rows] - sim.positions[sim._partner], sim.box)
     touching = np.hypot(d[:, 0], d[:, 1]) < sim.radii[rows] + sim.radii[sim._partner]
     return {(int(i), int(j)) for i, j in zip(rows[touching], sim._partner[touching])}
+
+
+def test_serial_and_threaded_kernels_have_separate_disk_caches():
+    """numba names its cache files after the function and keys entries by signature, not by
+    ``parallel=True``: two variants of one source sharing a file load each other's machine code
+    (measured: the "serial" engine ran on two threads). Each variant must own its cache file."""
+    from jamstress import engine, neighbors
+
+    variants = [(engine.pair_forces, engine.pair_forces_serial), (engine.gather, engine.gather_serial),
+                (engine._kick_drift, engine._kick_drift_serial), (neighbors.build_pairs, neighbors.build_pairs_serial),
+                (neighbors.transfer_history, neighbors.transfer_history_serial)]
+    names = set()
+    for threaded, serial in variants:
+        assert threaded.targetoptions.get("parallel") is True
+        assert not serial.targetoptions.get("parallel")
+        names |= {threaded._cache._cache_file._index_name, serial._cache._cache_file._index_name}
+    assert len(names) == 2 * len(variants)

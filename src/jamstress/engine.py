@@ -12,6 +12,7 @@ import numba
 import numpy as np
 from numba import prange
 
+from ._jit import njit_variant
 from .contact_law import pair_law_cpu
 from .neighbors import (_min_image, build_pairs, build_pairs_serial, rebuild_threshold,  # noqa: F401
                         transfer_history, transfer_history_serial, transpose_pairs, wrap_positions)
@@ -134,13 +135,13 @@ def _kick_impl(vel, omega, force, torque, kick_v, kick_w):
 
 # each kernel twice: threaded (prange over the numba thread pool) and serial (no parallel-region
 # overhead, the better choice for small systems or one thread); both give the same bits
-pair_forces = numba.njit(parallel=True, cache=True)(_pair_forces_impl)
-pair_forces_serial = numba.njit(cache=True)(_pair_forces_impl)
-gather = numba.njit(parallel=True, cache=True)(_gather_impl)
-gather_serial = numba.njit(cache=True)(_gather_impl)
-_kick_drift = numba.njit(parallel=True, cache=True)(_kick_drift_impl)
-_kick_drift_serial = numba.njit(cache=True)(_kick_drift_impl)
-_kick = numba.njit(parallel=True, cache=True)(_kick_impl)
+pair_forces = njit_variant(_pair_forces_impl, "pair_forces", parallel=True)
+pair_forces_serial = njit_variant(_pair_forces_impl, "pair_forces_serial")
+gather = njit_variant(_gather_impl, "gather", parallel=True)
+gather_serial = njit_variant(_gather_impl, "gather_serial")
+_kick_drift = njit_variant(_kick_drift_impl, "_kick_drift", parallel=True)
+_kick_drift_serial = njit_variant(_kick_drift_impl, "_kick_drift_serial")
+_kick = njit_variant(_kick_impl, "_kick", parallel=True)
 
 
 @numba.njit(cache=True)

@@ -17,6 +17,8 @@ import numba
 import numpy as np
 from numba import prange
 
+from ._jit import njit_variant
+
 
 @numba.njit(cache=True)
 def _min_image(d, length):
@@ -200,7 +202,7 @@ def rebuild_threshold(box, box_build, skin, r_max):
     return sx, sy, lam * skin + min(0.0, (lam - 1.0) * 2.0 * r_max)
 
 
-build_pairs = numba.njit(parallel=True, cache=True)(_build_pairs_impl)
-build_pairs_serial = numba.njit(cache=True)(_build_pairs_impl)
-transfer_history = numba.njit(parallel=True, cache=True)(_transfer_history_impl)
-transfer_history_serial = numba.njit(cache=True)(_transfer_history_impl)
+build_pairs = njit_variant(_build_pairs_impl, "build_pairs", parallel=True)
+build_pairs_serial = njit_variant(_build_pairs_impl, "build_pairs_serial")
+transfer_history = njit_variant(_transfer_history_impl, "transfer_history", parallel=True)
+transfer_history_serial = njit_variant(_transfer_history_impl, "transfer_history_serial")
