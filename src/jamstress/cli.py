@@ -102,7 +102,7 @@ def compress(
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance on every |F|, |τ| [1e-7, paper]"),
     mu: Optional[float] = typer.Option(None, help="friction coefficient [0.5]"),
-    config: Optional[Path] = typer.Option(None, help="TOML run file ([packing], [model], [compress] tables)"),
+    config: Optional[Path] = typer.Option(None, help="TOML run file (tables packing, model, compress)"),
     checkpoint: Optional[Path] = typer.Option(None, help="checkpoint file [<out>.ckpt.h5]"),
     checkpoint_every: Optional[float] = typer.Option(None, help="seconds between checkpoints [300]"),
     resume: bool = typer.Option(False, help="continue from the checkpoint"),
@@ -149,6 +149,108 @@ def compress(
     typer.echo(f"{out}: {s['protocol']} φ = {s['packing_fraction']:.4f} P = {s['pressure']:.4g} Z = {s['z']:.3f} "
                f"(non-rattlers {s['z_mechanical']:.3f}) φ_J = {jam if jam is None else round(jam, 4)} "
                f"cycles {s['cycles']} MD steps {s['md_steps']} in {s['wall_time_s']:.1f} s")
+
+
+class EnsembleProgress:
+    """Live lines (rich): samples done / total with an ETA, and cycle, φ, P of each running sample."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.live = None
+        self.started = time.perf_counter()
+
+    def __enter__(self):
+        if not self.quiet:
+            from rich.console import Console
+            from rich.live import Live
+
+            self.live = Live("starting workers…", console=Console(stderr=True), refresh_per_second=2)
+            self.live.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        if self.live is not None:
+            self.live.__exit__(*exc)
+
+    def __call__(self, state: dict) -> None:
+        if self.live is None:
+            return
+        eta = state["eta_s"]
+        eta_text = "?" if eta is None else time.strftime("%H:%M:%S", time.gmtime(eta)) if eta < 86400 else f"{eta / 86400:.1f} d"
+        lines = [f"samples {state['done']}/{state['total']} done, {state['failed']} failed, {state['queued']} queued  "
+                 f"elapsed {time.strftime('%H:%M:%S', time.gmtime(time.perf_counter() - self.started))}  ETA {eta_text}"]
+        for r in state["running"]:
+            if "cycle" in r:
+                lines.append(f"  {r['key']}: cycle {r['cycle']}  φ = {r['packing_fraction']:.4f}  "
+                             f"P = {r['pressure']:.3g} / {r['target_pressure']:g}  ({'jammed' if r['jammed'] else 'gas'})")
+            else:
+                lines.append(f"  {r['key']}: starting")
+        self.live.update("\n".join(lines))
+
+
+def _command_line() -> str:
+    import shlex
+
+    return " ".join(["jamstress", *(shlex.quote(a) for a in sys.argv[1:])])
+
+
+@app.command()
+@user_errors
+def ensemble(
+    out: Path = typer.Option(Path("runs"), "--out", "-o", help="ensemble directory (manifest.json, samples)"),
+    protocol: list[str] = typer.Option(["frictional"], help="protocol(s); repeat the option for several"),
+    n: int = typer.Option(2000, help="number of disks per sample"),
+    samples: int = typer.Option(16, help="samples per protocol"),
+    master_seed: int = typer.Option(1, help="seed from which every sample's seed is derived"),
+    packing_fraction: float = typer.Option(0.3, "--phi0", help="packing fraction of the dilute starts"),
+    target_pressure: Optional[float] = typer.Option(None, help="target pressure [72, paper]"),
+    strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
+    force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance [1e-7, paper]"),
+    workers: Optional[int] = typer.Option(None, help="samples run at once [all cores]"),
+    scheduler: Optional[str] = typer.Option(None, help="Dask: 'local' (LocalCluster) or tcp://host:port"),
+    checkpoint_every: float = typer.Option(300.0, help="seconds between checkpoints of each sample"),
+    quiet: bool = typer.Option(False, help="no live progress display"),
+):
+    """Independent samples of one or more protocols, resumable (rerun the command to continue)."""
+    from .ensemble import ensemble_spec, run_ensembles
+
+    compress = {k: v for k, v in dict(target_pressure=target_pressure, strain_step=strain_step,
+                                      force_tol=force_tol).items() if v is not None}
+    specs = [ensemble_spec(samples=samples, master_seed=master_seed, checkpoint_interval=checkpoint_every,
+                           packing={"n": n, "packing_fraction": packing_fraction},
+                           compress={"protocol": p, **compress}) for p in protocol]
+    with EnsembleProgress(quiet) as progress:
+        manifest = run_ensembles(specs, out, workers=workers, scheduler=scheduler, progress=progress)
+    for spec in specs:
+        rows = [s["summary"] for s in manifest.samples(spec.protocol, "done")]
+        phi = sum(r["packing_fraction"] for r in rows) / len(rows)
+        typer.echo(f"{out}/{spec.protocol}: {len(rows)} samples, mean φ = {phi:.4f}")
+
+
+@app.command()
+@user_errors
+def reproduce(
+    out: Path = typer.Option(Path("report"), "--out", "-o", help="report directory (runs/, analysis/, index.html)"),
+    preset: str = typer.Option("quick", help="quick (≤ 20 min on 2 cores) | paper (N = 16000, long)"),
+    samples: Optional[int] = typer.Option(None, help="samples per protocol [preset]"),
+    n: Optional[int] = typer.Option(None, help="disks per sample [preset]"),
+    master_seed: int = typer.Option(1, help="seed from which every sample's seed is derived"),
+    workers: Optional[int] = typer.Option(None, help="samples run at once [all cores]"),
+    scheduler: Optional[str] = typer.Option(None, help="Dask: 'local' (LocalCluster) or tcp://host:port"),
+    quiet: bool = typer.Option(False, help="no live progress display"),
+):
+    """The paper's result in one command: both protocols, analysis, figures 1–6 and a report."""
+    from .reproduce import reproduce as run
+
+    with EnsembleProgress(quiet) as progress:
+        results = run(out, preset, master_seed=master_seed, workers=workers, scheduler=scheduler,
+                      command=_command_line(), progress=progress, samples=samples, n=n)
+    effect = results["effect"]
+    typer.echo(f"{out / 'index.html'}")
+    if effect is not None:
+        typer.echo(f"S_P ratio at k = {effect['k_min']:.3f} (frictional / frictionless until jamming): "
+                   f"{effect['sp_ratio']:.2f} ± {effect['sp_ratio_err']:.2f}; η {effect['eta_frictional']:.2f} vs "
+                   f"{effect['eta_frictionless']:.2f}; effect {'shown' if effect['shown'] else 'NOT shown'} beyond the error bars")
 
 
 @app.command()

@@ -2,7 +2,11 @@
 
 One cycle: (i) one MD step after which L_x and L_y shrink by ``strain_step`` (affine, as LAMMPS
 ``fix deform … remap x`` at the end of a step); (ii) NVE until every |F_i| and every |τ_i| is
-below ``force_tol``. Cycles repeat until the relaxed pressure reaches the target.
+below ``force_tol``. Cycles repeat until the relaxed pressure reaches the target. Settling
+(``settle=True``) then gives back part of the last strain step until |P − target| ≤
+``pressure_tolerance`` · target; when that fails (a small packing can unjam on the way back)
+the relaxed overshoot is kept, so the final P is never below the tolerance band (summary
+``on_target`` says which).
 
 Protocols:
 - "frictional": μ throughout.
@@ -109,7 +113,7 @@ class Compressor:
 
     def __init__(self, packing: Packing, model: HertzMindlin, settings: CompressSettings, *,
                  checkpoint: str | Path | None = None, checkpoint_interval: float = 300.0,
-                 progress: Callable[[dict], None] | None = None):
+                 progress: Callable[[dict], None] | None = None, threads: int | None = None):
         self.model = model
         self.settings = settings
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
@@ -125,7 +129,7 @@ class Compressor:
         self.log = {name: [] for name in LOG_FIELDS}
         start_model = model.with_mu(0.0) if settings.protocol == "frictionless-until-jamming" else model
         if packing is not None:
-            self.sim = Simulation(packing, start_model, settings.dt, skin=settings.skin)
+            self.sim = Simulation(packing, start_model, settings.dt, skin=settings.skin, threads=threads)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, path: Path | None = None) -> Path:
@@ -144,10 +148,11 @@ class Compressor:
         return save_simulation(path, self.sim, extra=extra)
 
     @classmethod
-    def resume(cls, checkpoint, *, checkpoint_interval: float = 300.0, progress=None) -> "Compressor":
+    def resume(cls, checkpoint, *, checkpoint_interval: float = 300.0, progress=None,
+               threads: int | None = None) -> "Compressor":
         """Continue from a checkpoint: the finished run is bitwise identical to an uninterrupted one."""
         checkpoint = Path(checkpoint)
-        sim = Simulation.load(checkpoint)
+        sim = Simulation.load(checkpoint, threads=threads)
         with open_jamstress(checkpoint, "checkpoint") as f:
             if "protocol" not in f:
                 raise JamstressError(f"{checkpoint}: a simulation checkpoint, not a compression checkpoint")
@@ -186,7 +191,7 @@ class Compressor:
         return row
 
     def _check_jamming(self, row: dict) -> None:
-        if self.jammed or row["pressure"] <= self.settings.jamming_pressure:
+        if self.jammed or not row["converged"] or row["pressure"] <= self.settings.jamming_pressure:
             return
         self.jammed = True
         self.log["jammed"][-1] = True
@@ -207,27 +212,42 @@ class Compressor:
         self._check_jamming(row)
         return row
 
-    def _settle(self, row: dict) -> dict:
-        """Undo part of the last strain step (secant on P vs strain) until |P − target| ≤ tol · target."""
+    def _on_target(self, row: dict) -> bool:
         s = self.settings
-        history = [(0.0, row["pressure"]), (-s.strain_step, self.log["pressure"][-2])]
+        return abs(row["pressure"] - s.target_pressure) <= s.pressure_tolerance * s.target_pressure
+
+    def _settle(self, row: dict) -> dict:
+        """Undo part of the last strain step until |P − target| ≤ tol · target (20 tries at most;
+        if they fail, ``run`` restores the overshooting state, so the final P is ≥ the target).
+
+        The strain (relative to the overshooting state) is bracketed between the last cycle below
+        the target (−strain_step) and the overshoot (0); each try is the secant point of the
+        bracket, or its midpoint when the secant leaves it (pressure is history-dependent with
+        friction, so tries never leave the last strain step).
+        """
+        s = self.settings
+        below = self.log["pressure"][-2] if len(self.log["pressure"]) > 1 else 0.0
+        lo, hi = (-s.strain_step, below), (0.0, row["pressure"])
         strain = 0.0
         for _ in range(20):
-            (e1, p1), (e0, p0) = history[0], history[1]
-            slope = (p1 - p0) / (e1 - e0) if e1 != e0 else 0.0
-            if slope <= 0:
-                break
-            target_strain = e1 - (p1 - s.target_pressure) / slope
-            step = target_strain - strain
+            (e_lo, p_lo), (e_hi, p_hi) = lo, hi
+            target_strain = 0.5 * (e_lo + e_hi)
+            if p_hi > p_lo:
+                secant = e_hi - (p_hi - s.target_pressure) * (e_hi - e_lo) / (p_hi - p_lo)
+                if e_lo < secant < e_hi:
+                    target_strain = secant
             self.sim.run(1)
-            self.sim.deform(math.exp(-step))
+            self.sim.deform(math.exp(-(target_strain - strain)))
             strain = target_strain
             steps, converged = self._relax()
             self.settle_iterations += 1
             row = self._record(1 + steps, converged)
-            history = [(strain, row["pressure"]), history[0]]
-            if abs(row["pressure"] - s.target_pressure) <= s.pressure_tolerance * s.target_pressure:
+            if self._on_target(row):
                 break
+            if row["pressure"] > s.target_pressure:
+                hi = (strain, row["pressure"])
+            else:
+                lo = (strain, row["pressure"])
         return row
 
     def run(self, stop_after_cycles: int | None = None) -> CompressionResult | None:
@@ -259,8 +279,12 @@ class Compressor:
                 return None
         if self.phase == "settle":
             last = {name: self.log[name][-1] for name in LOG_FIELDS}
-            if s.settle and abs(last["pressure"] - s.target_pressure) > s.pressure_tolerance * s.target_pressure:
-                self._settle(last)
+            if s.settle and not self._on_target(last):
+                overshoot = {name: value.copy() for name, value in self.sim._engine_state().items()}
+                if not self._on_target(self._settle(last)):
+                    # small packings can unjam when strain is given back: keep the relaxed overshoot
+                    self.sim._restore_engine_state(overshoot, self.sim.step, self.sim.rebuilds)
+                    self._record(0, last["converged"])
             self.phase = "done"
         self.elapsed += time.perf_counter() - t_start
         if self.checkpoint is not None:
@@ -272,7 +296,7 @@ class Compressor:
         log = {name: np.asarray(values) for name, values in self.log.items()}
         last = {name: log[name][-1] for name in LOG_FIELDS}
         summary = {
-            "protocol": self.settings.protocol,
+            "protocol": self.settings.protocol, "n_particles": int(sim.positions.shape[0]),
             "cycles": int(self.cycle), "settle_iterations": int(self.settle_iterations),
             "md_steps": int(log["md_steps"].sum()), "wall_time_s": float(self.elapsed),
             "packing_fraction": float(last["packing_fraction"]), "pressure": float(last["pressure"]),
@@ -282,6 +306,7 @@ class Compressor:
             "max_velocity": float(np.sqrt(np.sum(sim.velocities**2, axis=1)).max()),
             "max_omega": float(np.abs(sim.omegas).max()),
             "unconverged_cycles": int(np.sum(~log["converged"].astype(bool))),
+            "on_target": bool(self._on_target(last)),
             "jamming": self.jamming,
         }
         packing = sim.packing

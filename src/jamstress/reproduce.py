@@ -1,0 +1,83 @@
+"""``jamstress reproduce``: ensembles of both protocols, their analysis, and the report (paper Figs. 1–6).
+
+Presets (``PRESETS``; every value can be overridden):
+
+- ``quick``: the README's main job, sized to finish in ≤ 20 minutes on a 2-core machine. It keeps
+  the paper's model, friction, target pressure and the two protocols, but uses a small N, a
+  coarser strain step and a looser force tolerance (values and the reason in ``PRESETS``).
+- ``paper``: the paper's protocol (N = 16000, strain step 2e-5, |F|, |τ| < 1e-7, P = 72) with
+  16 samples per protocol (the paper does not state its count); long, resumable, meant for a
+  cluster (``--scheduler``) or a GPU.
+
+Layout of ``out``: ``runs/`` (the ensemble directory with its manifest, see ``jamstress.ensemble``),
+``analysis/<protocol>.h5`` (``jamstress.analysis.analyze``), and the report files
+(``index.html``, ``report.md``, ``results.json``, ``figures/``). Rerunning the command resumes:
+finished samples are kept, interrupted ones continue from their checkpoints.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from .errors import fail
+from .protocols import PROTOCOLS
+
+PRESETS = {
+    # quick: small and coarse enough for 20 min on 2 cores; the protocol effect stays visible because
+    # it is made while the frictional gas is compressed, long before the tolerance matters.
+    "quick": {"n": 500, "samples": 6, "packing_fraction": 0.5, "strain_step": 2e-4, "force_tol": 1e-5,
+              "target_pressure": 72.0, "dt": 2e-4, "protocols": ["frictional", "frictionless-until-jamming"]},
+    "paper": {"n": 16000, "samples": 16, "packing_fraction": 0.3, "strain_step": 2e-5, "force_tol": 1e-7,
+              "target_pressure": 72.0, "dt": 2e-4, "protocols": ["frictional", "frictionless-until-jamming"]},
+}
+
+
+def preset_parameters(preset: str, **overrides) -> dict:
+    """The preset's parameters with the non-None ``overrides`` applied (validated later by EnsembleSpec)."""
+    if preset not in PRESETS:
+        raise fail("preset", preset, f"expected one of {', '.join(PRESETS)}")
+    params = {**PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
+    bad = [p for p in params["protocols"] if p not in PROTOCOLS]
+    if bad:
+        raise fail("protocols", bad[0], f"expected one of {', '.join(PROTOCOLS)}")
+    return params
+
+
+def specs_from(params: dict, master_seed: int, threads: int = 1, checkpoint_interval: float = 300.0):
+    from .ensemble import ensemble_spec
+
+    return [ensemble_spec(samples=params["samples"], master_seed=master_seed, threads=threads,
+                          checkpoint_interval=checkpoint_interval,
+                          packing={"n": params["n"], "packing_fraction": params["packing_fraction"]},
+                          compress={"protocol": proto, "strain_step": params["strain_step"],
+                                    "force_tol": params["force_tol"], "target_pressure": params["target_pressure"],
+                                    "dt": params["dt"]})
+            for proto in params["protocols"]]
+
+
+def reproduce(out, preset: str = "quick", *, master_seed: int = 1, workers: int | None = None,
+              scheduler: str | None = None, threads: int = 1, checkpoint_interval: float = 300.0,
+              command: str = "", progress: Callable[[dict], None] | None = None, **overrides) -> dict:
+    """Run the ensembles, analyse each protocol, write the report into ``out``; returns the results dict."""
+    from .analysis import analyze, load_analysis
+    from .ensemble import run_ensembles
+    from .report import write_report
+
+    out = Path(out)
+    params = preset_parameters(preset, **overrides)
+    specs = specs_from(params, master_seed, threads, checkpoint_interval)
+    manifest = run_ensembles(specs, out / "runs", workers=workers, scheduler=scheduler, progress=progress)
+    analyses, summaries, first = {}, {}, {}
+    (out / "analysis").mkdir(parents=True, exist_ok=True)
+    for spec in specs:
+        files = manifest.files(spec.protocol)[: spec.samples]
+        path = analyze(files, out / "analysis" / f"{spec.protocol}.h5")
+        analyses[spec.protocol] = load_analysis(path)
+        summaries[spec.protocol] = [s["summary"] for s in sorted(manifest.samples(spec.protocol, "done"),
+                                                                  key=lambda s: s["index"])][: spec.samples]
+        first[spec.protocol] = files[0]
+    parameters = {"preset": preset, "master_seed": master_seed, **params,
+                  "ensembles": {s.protocol: s.model_dump(mode="json") for s in specs}}
+    return write_report(out, analyses=analyses, summaries=summaries, first_packings=first, command=command,
+                        parameters=parameters)

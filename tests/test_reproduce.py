@@ -1,0 +1,97 @@
+"""``reproduce``: ensembles → analysis → report; the report's HTML is well formed and every image exists."""
+
+import json
+from html.parser import HTMLParser
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import jamstress as js
+from jamstress.errors import JamstressError
+from jamstress.report import FIGURES, protocol_effect
+from jamstress.reproduce import PRESETS, preset_parameters, reproduce
+
+VOID = {"meta", "img", "br", "hr", "link", "input"}
+
+
+class StrictHTML(HTMLParser):
+    """Records images and checks that every opened element is closed in order."""
+
+    def __init__(self):
+        super().__init__()
+        self.stack, self.images, self.errors = [], [], []
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "img":
+            self.images.append(dict(attrs))
+        if tag not in VOID:
+            self.stack.append(tag)
+
+    def handle_endtag(self, tag):
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(f"</{tag}> closes {self.stack[-1] if self.stack else 'nothing'}")
+        else:
+            self.stack.pop()
+
+
+def test_reproduce_tiny_run_writes_the_whole_report(tmp_path):
+    out = tmp_path / "report"
+    results = reproduce(out, "quick", workers=2, command="jamstress reproduce (test)", n=32, samples=2,
+                        strain_step=5e-3, target_pressure=1.0, force_tol=1e-6)
+    html = (out / "index.html").read_text()
+    assert html.startswith("<!DOCTYPE html>")
+    parser = StrictHTML()
+    parser.feed(html)
+    parser.close()
+    assert parser.errors == [] and parser.stack == []
+    sources = [img["src"] for img in parser.images]
+    assert [Path(s).stem for s in sources] == list(FIGURES)
+    for src in sources:
+        data = (out / src).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+        assert (out / src).with_suffix(".pdf").exists()
+        assert f"({src})" in (out / "report.md").read_text()
+    assert "jamstress reproduce (test)" in html
+    # the table is the mean of the sample files
+    stored = json.loads((out / "results.json").read_text())
+    for proto in ("frictional", "frictionless-until-jamming"):
+        files = sorted((out / "runs" / proto).glob("sample_???.h5"))
+        assert len(files) == 2
+        phi = np.mean([js.Packing.load(f).packing_fraction for f in files])
+        assert stored["table"][proto]["packing_fraction"][0] == pytest.approx(phi, rel=1e-12)
+        assert results["table"][proto]["samples"] == 2 and (out / "analysis" / f"{proto}.h5").exists()
+    # the comparison the issue asks for is computed (this tiny run is far too small to show it)
+    assert set(results["effect"]) >= {"sp_ratio", "sp_ratio_err", "eta_frictional", "eta_frictionless", "shown"}
+
+
+def _analysis(S, err, eta, eta_err):
+    k = np.array([0.3, 0.6, 1.2])
+    spectrum = SimpleNamespace(k=k, S=np.asarray(S, float), stderr=np.asarray(err, float))
+    return {"pressure_spectrum": spectrum, "exponents": {"eta": eta, "eta_err": eta_err}}
+
+
+def test_protocol_effect_needs_both_differences_beyond_two_standard_errors():
+    table = {p: {"pressure": (2.0, 0.0), "eta": (eta, 0.1)} for p, eta in
+             (("frictional", 1.0), ("frictionless-until-jamming", 2.0))}
+    clear = {"frictional": _analysis([12.0, 6, 3], [1.0, 1, 1], 1.0, 0.1),
+             "frictionless-until-jamming": _analysis([4.0, 4, 3], [1.0, 1, 1], 2.0, 0.1)}
+    e = protocol_effect(clear, table)
+    assert e["sp_ratio"] == pytest.approx(3.0) and e["k_min"] == 0.3
+    assert e["sp_difference_sigma"] == pytest.approx(8 / np.sqrt(2) / 1.0)
+    assert e["eta_difference_sigma"] == pytest.approx(1.0 / np.hypot(0.1, 0.1)) and e["shown"]
+    noisy = {"frictional": _analysis([12.0, 6, 3], [6.0, 1, 1], 1.0, 0.1),
+             "frictionless-until-jamming": _analysis([4.0, 4, 3], [3.0, 1, 1], 2.0, 0.1)}
+    assert not protocol_effect(noisy, table)["shown"]
+    assert protocol_effect({"frictional": clear["frictional"]}, table) is None
+
+
+def test_presets_and_overrides():
+    assert PRESETS["paper"]["n"] == 16000 and PRESETS["paper"]["strain_step"] == 2e-5
+    assert PRESETS["paper"]["force_tol"] == 1e-7 and PRESETS["paper"]["target_pressure"] == 72.0
+    assert preset_parameters("quick", samples=3, n=None)["samples"] == 3
+    with pytest.raises(JamstressError, match="preset = 'fast': expected one of quick, paper"):
+        preset_parameters("fast")
+    with pytest.raises(JamstressError, match="protocols = 'sheared'"):
+        preset_parameters("quick", protocols=["sheared"])
