@@ -274,3 +274,51 @@ def test_serial_and_threaded_kernels_have_separate_disk_caches():
         assert not serial.targetoptions.get("parallel")
         names |= {threaded._cache._cache_file._index_name, serial._cache._cache_file._index_name}
     assert len(names) == 2 * len(variants)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_viscous_damping_of_a_free_disk_follows_the_exponential_decay(threads):
+    """No contacts. With the drag on half-step velocities (a = γ dt/2) velocity Verlet maps exactly
+    v_half ← v_half (1 − 2a): v_n = v0 (1−a)² (1−2a)^(n−1), x_n = x0 + dt v0 (1−a)(1 − (1−2a)^n)/(2a);
+    and that tends to v0 e^{−γt}, x0 + v0 (1 − e^{−γt})/γ."""
+    gamma, dt, steps = 2.0, 1e-3, 1000
+    p = js.Packing(box=(20.0, 20.0), positions=[[5.0, 5.0], [15.0, 15.0]], radii=[0.35, 0.49],
+                   velocities=[[0.3, -0.2], [0.0, 0.1]], omegas=[1.5, -0.7])
+    sim = js.Simulation(p, js.HertzMindlin(), dt, viscous_damping=gamma, threads=threads)
+    assert np.allclose(sim.forces, -gamma * p.masses[:, None] * p.velocities, rtol=1e-15)
+    sim.run(steps)
+    a = gamma * dt / 2
+    v_factor = (1 - a) ** 2 * (1 - 2 * a) ** (steps - 1)
+    assert np.allclose(sim.velocities, p.velocities * v_factor, rtol=1e-12, atol=0)
+    assert np.allclose(sim.omegas, p.omegas * v_factor, rtol=1e-12, atol=0)
+    x_shift = dt * p.velocities * (1 - a) * (1 - (1 - 2 * a) ** steps) / (2 * a)
+    assert np.allclose(sim.positions, p.positions + x_shift, rtol=1e-13, atol=0)
+    decay = np.exp(-gamma * steps * dt)
+    assert np.allclose(sim.velocities, p.velocities * decay, rtol=2 * gamma * dt)
+    assert np.allclose(x_shift, p.velocities * (1 - decay) / gamma, rtol=2 * gamma * dt)
+
+
+def test_viscous_damping_shortens_a_relaxation_and_resumes_bitwise(tmp_path):
+    p = overlapping_packing(n=60, phi=0.86, v_scale=0.1, w_scale=0.1)
+    plain = js.Simulation(p, js.HertzMindlin(), 2e-4)
+    damped = js.Simulation(p, js.HertzMindlin(), 2e-4, viscous_damping=5.0)
+    n_plain = plain.run(200_000, force_tol=1e-7)
+    n_damped = damped.run(200_000, force_tol=1e-7)
+    assert n_damped < 200_000 and n_damped < n_plain
+    assert np.sqrt(np.sum(damped.forces**2, axis=1)).max() < 1e-7
+    # zero damping is the plain engine bit for bit; a damped checkpoint resumes bit for bit
+    zero = js.Simulation(p, js.HertzMindlin(), 2e-4, viscous_damping=0.0)
+    zero.run(500)
+    ref = js.Simulation(p, js.HertzMindlin(), 2e-4)
+    ref.run(500)
+    assert np.array_equal(zero.positions, ref.positions) and np.array_equal(zero.omegas, ref.omegas)
+    a = js.Simulation(p, js.HertzMindlin(), 2e-4, viscous_damping=5.0)
+    a.run(300)
+    a.save(tmp_path / "ck.h5")
+    a.run(300)
+    b = js.Simulation.load(tmp_path / "ck.h5")
+    assert b.viscous_damping == 5.0
+    b.run(300)
+    assert np.array_equal(a.positions, b.positions) and np.array_equal(a.velocities, b.velocities)
+    with pytest.raises(js.JamstressError, match="viscous_damping = -1.0: must be a non-negative rate"):
+        js.Simulation(p, js.HertzMindlin(), 2e-4, viscous_damping=-1.0)

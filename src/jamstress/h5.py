@@ -170,6 +170,7 @@ def save_simulation(path, sim, metadata: dict | None = None, extra=None) -> Path
         e = f.create_group("engine")
         e.attrs["dt"] = sim.dt
         e.attrs["skin"] = sim.skin
+        e.attrs["viscous_damping"] = sim.viscous_damping
         e.attrs["step"] = sim.step
         e.attrs["rebuilds"] = sim.rebuilds
         for name, arr in sim._engine_state().items():
@@ -194,7 +195,9 @@ def load_simulation(path, *, threads: int | None = None):
                                         int(e.attrs["rebuilds"]))
         except KeyError as exc:
             raise JamstressError(f"{path}: missing attribute {exc} of /engine") from None
+        viscous_damping = float(e.attrs.get("viscous_damping", 0.0))
         arrays = {name: _read(f, f"engine/{name.lstrip('_')}", path) for name in Simulation.ENGINE_STATE}
-    sim = Simulation(packing, model, dt, skin=skin, threads=threads, check_dt=False)
+    sim = Simulation(packing, model, dt, skin=skin, threads=threads, check_dt=False,
+                     viscous_damping=viscous_damping)
     sim._restore_engine_state(arrays, step, rebuilds)
     return sim

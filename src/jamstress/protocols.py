@@ -61,6 +61,8 @@ class CompressSettings(BaseModel):
     settle: bool = Field(True, description="undo part of the last strain step to land within the tolerance")
     max_cycles: int = Field(10_000_000, gt=0)
     skin: float | None = Field(None, gt=0)
+    viscous_damping: float = Field(0.0, ge=0, description="background drag rate γ (1/time) on every MD step, "
+                                   "F −= γ m v, τ −= γ I ω; paper: none stated, 0 = pure NVE")
 
 
 def settings_from(**kwargs) -> CompressSettings:
@@ -129,7 +131,8 @@ class Compressor:
         self.log = {name: [] for name in LOG_FIELDS}
         start_model = model.with_mu(0.0) if settings.protocol == "frictionless-until-jamming" else model
         if packing is not None:
-            self.sim = Simulation(packing, start_model, settings.dt, skin=settings.skin, threads=threads)
+            self.sim = Simulation(packing, start_model, settings.dt, skin=settings.skin, threads=threads,
+                                  viscous_damping=settings.viscous_damping)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, path: Path | None = None) -> Path:
