@@ -278,24 +278,20 @@ def test_serial_and_threaded_kernels_have_separate_disk_caches():
 
 @pytest.mark.parametrize("threads", [1, 2])
 def test_viscous_damping_of_a_free_disk_follows_the_exponential_decay(threads):
-    """No contacts. With the drag on half-step velocities (a = γ dt/2) velocity Verlet maps exactly
-    v_half ← v_half (1 − 2a): v_n = v0 (1−a)² (1−2a)^(n−1), x_n = x0 + dt v0 (1−a)(1 − (1−2a)^n)/(2a);
-    and that tends to v0 e^{−γt}, x0 + v0 (1 − e^{−γt})/γ."""
+    """No contacts: v_n = v0 e^{−γ n dt}, ω likewise, x_n = x0 + dt v0 (1 − e^{−γ n dt})/(1 − e^{−γ dt});
+    forces stay the (zero) contact forces."""
     gamma, dt, steps = 2.0, 1e-3, 1000
     p = js.Packing(box=(20.0, 20.0), positions=[[5.0, 5.0], [15.0, 15.0]], radii=[0.35, 0.49],
                    velocities=[[0.3, -0.2], [0.0, 0.1]], omegas=[1.5, -0.7])
     sim = js.Simulation(p, js.HertzMindlin(), dt, viscous_damping=gamma, threads=threads)
-    assert np.allclose(sim.forces, -gamma * p.masses[:, None] * p.velocities, rtol=1e-15)
     sim.run(steps)
-    a = gamma * dt / 2
-    v_factor = (1 - a) ** 2 * (1 - 2 * a) ** (steps - 1)
-    assert np.allclose(sim.velocities, p.velocities * v_factor, rtol=1e-12, atol=0)
-    assert np.allclose(sim.omegas, p.omegas * v_factor, rtol=1e-12, atol=0)
-    x_shift = dt * p.velocities * (1 - a) * (1 - (1 - 2 * a) ** steps) / (2 * a)
-    assert np.allclose(sim.positions, p.positions + x_shift, rtol=1e-13, atol=0)
     decay = np.exp(-gamma * steps * dt)
-    assert np.allclose(sim.velocities, p.velocities * decay, rtol=2 * gamma * dt)
-    assert np.allclose(x_shift, p.velocities * (1 - decay) / gamma, rtol=2 * gamma * dt)
+    assert np.allclose(sim.velocities, p.velocities * decay, rtol=1e-12, atol=0)
+    assert np.allclose(sim.omegas, p.omegas * decay, rtol=1e-12, atol=0)
+    x_shift = dt * p.velocities * (1 - decay) / (1 - np.exp(-gamma * dt))
+    assert np.allclose(sim.positions, p.positions + x_shift, rtol=1e-13, atol=0)
+    assert np.allclose(x_shift, p.velocities * (1 - decay) / gamma, rtol=gamma * dt)
+    assert not sim.forces.any() and not sim.torques.any()
 
 
 def test_viscous_damping_shortens_a_relaxation_and_resumes_bitwise(tmp_path):

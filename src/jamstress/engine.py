@@ -80,15 +80,14 @@ def _kick_drift_impl(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_bui
 @numba.njit(cache=True)
 def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, gamma_n,
                             gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
-                            drag_v, drag_w, damped):
+                            keep, damped):
     """Serial fused pass: pair forces scattered to both particles, then each particle's second half kick.
 
     Rows run in ascending i, so particle p receives its pairs (i, p), i < p, in ascending i before
     its own row adds (p, j), j > p, in ascending j: the same sums, bit for bit, as ``gather``. After
     row p no later row reads p (rows i > p only see partners j > i), so p is kicked right away.
-    Per-pair torques are not stored (only the threaded gather reads them). With ``damped``, the
-    viscous drag −drag_v·v, −drag_w·ω (half-step velocities, as LAMMPS ``fix viscous`` in
-    post_force) joins each force before its kick. Returns (max |F|², max |τ|).
+    Per-pair torques are not stored (only the threaded gather reads them). With ``damped``, each
+    kicked v and ω is multiplied by ``keep`` = e^{−γ dt}. Returns (max |F|², max |τ|).
     """
     n = pos.shape[0]
     force[:, :] = 0.0
@@ -115,30 +114,30 @@ def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partne
             force[j, 0] -= fx
             force[j, 1] -= fy
             torque[j] += tj
-        if damped:
-            force[i, 0] -= drag_v[i] * vel[i, 0]
-            force[i, 1] -= drag_v[i] * vel[i, 1]
-            torque[i] -= drag_w[i] * omega[i]
         vel[i, 0] += kick_v[i] * force[i, 0]
         vel[i, 1] += kick_v[i] * force[i, 1]
         omega[i] += kick_w[i] * torque[i]
+        if damped:
+            vel[i, 0] *= keep
+            vel[i, 1] *= keep
+            omega[i] *= keep
         f2 = max(f2, force[i, 0] * force[i, 0] + force[i, 1] * force[i, 1])
         t1 = max(t1, abs(torque[i]))
     return f2, t1
 
 
-def _kick_impl(vel, omega, force, torque, kick_v, kick_w, drag_v, drag_w, damped):
-    """Viscous drag (if ``damped``) and the second half kick; returns (max |F|², max |τ|)."""
+def _kick_impl(vel, omega, force, torque, kick_v, kick_w, keep, damped):
+    """Second half kick, then (if ``damped``) v, ω times ``keep``; returns (max |F|², max |τ|)."""
     f2 = 0.0
     t1 = 0.0
     for p in prange(vel.shape[0]):
-        if damped:
-            force[p, 0] -= drag_v[p] * vel[p, 0]
-            force[p, 1] -= drag_v[p] * vel[p, 1]
-            torque[p] -= drag_w[p] * omega[p]
         vel[p, 0] += kick_v[p] * force[p, 0]
         vel[p, 1] += kick_v[p] * force[p, 1]
         omega[p] += kick_w[p] * torque[p]
+        if damped:
+            vel[p, 0] *= keep
+            vel[p, 1] *= keep
+            omega[p] *= keep
         f2 = max(f2, force[p, 0] * force[p, 0] + force[p, 1] * force[p, 1])
         t1 = max(t1, abs(torque[p]))
     return f2, t1
@@ -173,11 +172,11 @@ def rebuild(pos, radii, box, skin, row_start, partner, spring, parallel):
 def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, kick_v, kick_w, box,
               skin, r_max, pos_build, box_build, row_start, partner, col_start, col_pair, spring,
               pair_force, pair_torque, touch, kn, kt, gamma_n, gamma_t, mu, lever, dt, parallel,
-              drag_v, drag_w, damped):
+              keep, damped):
     """Run up to n_steps velocity-Verlet steps; stop early once max|F| < force_tol and max|τ| < force_tol
     (force_tol <= 0: never). Returns the number of steps done, the number of rebuilds and the
     (possibly new) pair-list arrays. ``parallel`` selects the threaded or the serial kernels;
-    ``damped`` adds the viscous drag −drag_v·v, −drag_w·ω to every force and torque.
+    ``damped`` multiplies v and ω by ``keep`` at the end of every step (velocity damping).
     """
     rebuilds = 0
     done = 0
@@ -201,11 +200,11 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
             pair_forces(pos, vel, omega, radii, mass, box, row_start, partner, spring,
                         kn, kt, gamma_n, gamma_t, mu, lever, dt, True, pair_force, pair_torque, touch)
             gather(row_start, col_start, col_pair, pair_force, pair_torque, force, torque)
-            f2, t1 = _kick(vel, omega, force, torque, kick_v, kick_w, drag_v, drag_w, damped)
+            f2, t1 = _kick(vel, omega, force, torque, kick_v, kick_w, keep, damped)
         else:
             f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt,
                                              gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
-                                             force, torque, kick_v, kick_w, drag_v, drag_w, damped)
+                                             force, torque, kick_v, kick_w, keep, damped)
         done += 1
         if force_tol > 0.0 and f2 < tol2 and t1 < force_tol:
             break

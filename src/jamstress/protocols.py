@@ -61,8 +61,8 @@ class CompressSettings(BaseModel):
     settle: bool = Field(True, description="undo part of the last strain step to land within the tolerance")
     max_cycles: int = Field(10_000_000, gt=0)
     skin: float | None = Field(None, gt=0)
-    viscous_damping: float = Field(0.0, ge=0, description="background drag rate γ (1/time) on every MD step, "
-                                   "F −= γ m v, τ −= γ I ω; paper: none stated, 0 = pure NVE")
+    viscous_damping: float = Field(0.0, ge=0, description="velocity damping rate γ (1/time): v, ω × e^(−γ dt) after "
+                                   "every MD step; paper: none stated, 0 = pure NVE")
 
 
 def settings_from(**kwargs) -> CompressSettings:

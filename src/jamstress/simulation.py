@@ -29,8 +29,9 @@ class Simulation:
     skin    : Verlet skin (default 0.3 × smallest radius)
     threads : numba threads (default: 1 below PARALLEL_MIN_PARTICLES particles, else all cores);
               1 selects serial kernels without threading overhead; results do not depend on it
-    viscous_damping : rate γ (1/time) of a background drag F_i −= γ m_i v_i, τ_i −= γ I_i ω_i
-              (LAMMPS ``fix viscous`` with gamma = γ m_i, plus the same on spins); 0 (default): none
+    viscous_damping : rate γ (1/time) of a background velocity damping: after every step
+              v ← v e^{−γ dt}, ω ← ω e^{−γ dt} (a splitting of dv/dt = F/m − γ v); forces stay the
+              contact forces, so relaxation criteria keep their meaning; 0 (default): pure NVE
     """
 
     def __init__(self, packing: Packing, model: HertzMindlin, dt: float, *, skin: float | None = None,
@@ -76,8 +77,7 @@ class Simulation:
         if not (isinstance(viscous_damping, (int, float)) and math.isfinite(viscous_damping) and viscous_damping >= 0):
             raise fail("viscous_damping", viscous_damping, "must be a non-negative rate (1/time)")
         self.viscous_damping = float(viscous_damping)
-        self._drag_v = self.viscous_damping * self.masses
-        self._drag_w = self.viscous_damping * self.inertia
+        self._keep = math.exp(-self.viscous_damping * self.dt)
         self.forces = np.zeros((packing.n, 2))
         self.torques = np.zeros(packing.n)
         self._with_threads(self._setup, packing.contacts)
@@ -153,9 +153,6 @@ class Simulation:
                            self._pair_force, self._pair_torque, self._touch)
         gather(self._row_start, self._col_start, self._col_pair, self._pair_force, self._pair_torque,
                       self.forces, self.torques)
-        if self.viscous_damping > 0:
-            self.forces -= self._drag_v[:, None] * self.velocities
-            self.torques -= self._drag_w * self.omegas
 
     def _run(self, n_steps: int, force_tol: float) -> int:
         m = self.model
@@ -165,7 +162,7 @@ class Simulation:
             self._pos_build, self._box_build, self._row_start, self._partner, self._col_start, self._col_pair,
             self._spring, self._pair_force, self._pair_torque, self._touch,
             m.kn, m.effective_kt, m.gamma_n, m.effective_gamma_t, m.mu, m.lever_arm_code, self.dt, self._parallel,
-            self._drag_v, self._drag_w, self.viscous_damping > 0)
+            self._keep, self.viscous_damping > 0)
         (done, rebuilds, self._row_start, self._partner, self._col_start, self._col_pair, self._spring,
          self._pair_force, self._pair_torque, self._touch) = out
         self.step += done
