@@ -132,3 +132,23 @@ def test_resume_in_a_fresh_process_is_bitwise_identical(tmp_path, protocol):
     assert np.array_equal(got["omegas"], whole.packing.omegas)
     assert np.array_equal(got["spring"], whole.packing.contacts.spring)
     assert np.array_equal(got["pressure"], whole.log["pressure"])
+
+
+@pytest.mark.parametrize("relaxed_jamming", [True, False])
+def test_capped_relaxations_end_in_a_relaxed_state_on_target(relaxed_jamming):
+    """A short relaxation cap (finite-rate compression): the final state is still relaxed to the
+    tolerance (final_relax_steps), the pressure on target, and jamming is read as configured."""
+    res = js.compress(_start(n=32, seed=4), js.HertzMindlin(), "frictionless-until-jamming", max_relax_steps=300,
+                      final_relax_steps=2_000_000, jamming_requires_relaxed=relaxed_jamming, force_tol=1e-6, **FAST)
+    s, log = res.summary, res.log
+    assert s["unconverged_cycles"] > 0 and log["md_steps"].max() > 301  # the cap was hit, the final relax was longer
+    assert s["max_force"] < 1e-6 and s["max_torque"] < 1e-6 and bool(log["converged"][-1])
+    assert s["pressure"] >= 0.99 * 2.0 and s["on_target"] == (abs(s["pressure"] - 2.0) <= 0.02)
+    first = int(np.argmax(log["jammed"]))
+    assert log["jammed"][first] and log["pressure"][first] > 1e-4
+    if relaxed_jamming:
+        assert log["converged"][first]
+    else:
+        assert np.all(log["pressure"][:first] <= 1e-4)
+    pk = res.packing
+    assert pk.metadata["compression"]["jamming"]["cycle"] == log["cycle"][first]

@@ -11,7 +11,7 @@ import pytest
 import jamstress as js
 from jamstress.errors import JamstressError
 from jamstress.report import FIGURES, protocol_effect
-from jamstress.reproduce import PRESETS, preset_parameters, reproduce
+from jamstress.reproduce import PRESETS, preset_parameters, reproduce, specs_from
 
 VOID = {"meta", "img", "br", "hr", "link", "input"}
 
@@ -88,9 +88,14 @@ def test_protocol_effect_needs_both_differences_beyond_two_standard_errors():
 
 
 def test_presets_and_overrides():
-    assert PRESETS["paper"]["n"] == 16000 and PRESETS["paper"]["strain_step"] == 2e-5
-    assert PRESETS["paper"]["force_tol"] == 1e-7 and PRESETS["paper"]["target_pressure"] == 72.0
-    assert preset_parameters("quick", samples=3, n=None)["samples"] == 3
+    paper = specs_from(preset_parameters("paper"), master_seed=1)
+    assert [s.protocol for s in paper] == ["frictional", "frictionless-until-jamming"]
+    c = paper[0].compress
+    assert paper[0].packing.n == 16000 and c.strain_step == 2e-5 and c.force_tol == 1e-7
+    assert c.target_pressure == 72.0 and c.viscous_damping == 0.0 and c.jamming_requires_relaxed
+    quick = preset_parameters("quick", samples=3, n=None, strain_step=1e-3)
+    assert quick["samples"] == 3 and quick["n"] == PRESETS["quick"]["n"]
+    assert quick["compress"]["strain_step"] == 1e-3 and PRESETS["quick"]["compress"]["strain_step"] == 2e-4
     with pytest.raises(JamstressError, match="preset = 'fast': expected one of quick, paper"):
         preset_parameters("fast")
     with pytest.raises(JamstressError, match="protocols = 'sheared'"):

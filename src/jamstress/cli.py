@@ -102,6 +102,7 @@ def compress(
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance on every |F|, |τ| [1e-7, paper]"),
     mu: Optional[float] = typer.Option(None, help="friction coefficient [0.5]"),
+    viscous_damping: Optional[float] = typer.Option(None, help="velocity damping rate γ, v × e^(−γ dt) per step [0: pure NVE, paper]"),
     config: Optional[Path] = typer.Option(None, help="TOML run file (tables packing, model, compress)"),
     checkpoint: Optional[Path] = typer.Option(None, help="checkpoint file [<out>.ckpt.h5]"),
     checkpoint_every: Optional[float] = typer.Option(None, help="seconds between checkpoints [300]"),
@@ -116,7 +117,8 @@ def compress(
     overrides = {"packing": {k: v for k, v in dict(n=n, seed=seed, packing_fraction=packing_fraction).items() if v is not None},
                  "model": {k: v for k, v in dict(mu=mu).items() if v is not None},
                  "compress": {k: v for k, v in dict(protocol=protocol, target_pressure=target_pressure,
-                                                    strain_step=strain_step, force_tol=force_tol).items() if v is not None}}
+                                                    strain_step=strain_step, force_tol=force_tol,
+                                                    viscous_damping=viscous_damping).items() if v is not None}}
     if checkpoint_every is not None:
         overrides["checkpoint_interval"] = checkpoint_every
     if config is not None:
@@ -206,6 +208,7 @@ def ensemble(
     target_pressure: Optional[float] = typer.Option(None, help="target pressure [72, paper]"),
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance [1e-7, paper]"),
+    viscous_damping: Optional[float] = typer.Option(None, help="velocity damping rate γ [0: pure NVE, paper]"),
     workers: Optional[int] = typer.Option(None, help="samples run at once [all cores]"),
     scheduler: Optional[str] = typer.Option(None, help="Dask: 'local' (LocalCluster) or tcp://host:port"),
     checkpoint_every: float = typer.Option(300.0, help="seconds between checkpoints of each sample"),
@@ -214,8 +217,8 @@ def ensemble(
     """Independent samples of one or more protocols, resumable (rerun the command to continue)."""
     from .ensemble import ensemble_spec, run_ensembles
 
-    compress = {k: v for k, v in dict(target_pressure=target_pressure, strain_step=strain_step,
-                                      force_tol=force_tol).items() if v is not None}
+    compress = {k: v for k, v in dict(target_pressure=target_pressure, strain_step=strain_step, force_tol=force_tol,
+                                      viscous_damping=viscous_damping).items() if v is not None}
     specs = [ensemble_spec(samples=samples, master_seed=master_seed, checkpoint_interval=checkpoint_every,
                            packing={"n": n, "packing_fraction": packing_fraction},
                            compress={"protocol": p, **compress}) for p in protocol]

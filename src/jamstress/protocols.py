@@ -2,11 +2,14 @@
 
 One cycle: (i) one MD step after which L_x and L_y shrink by ``strain_step`` (affine, as LAMMPS
 ``fix deform … remap x`` at the end of a step); (ii) NVE until every |F_i| and every |τ_i| is
-below ``force_tol``. Cycles repeat until the relaxed pressure reaches the target. Settling
-(``settle=True``) then gives back part of the last strain step until |P − target| ≤
+below ``force_tol``, for at most ``max_relax_steps`` (a short cap makes a finite-rate
+compression; the final state then relaxes for up to ``final_relax_steps``, and compression goes
+on if it falls short of the target). Cycles repeat until the pressure reaches the target.
+Settling (``settle=True``) then gives back part of the last strain step until |P − target| ≤
 ``pressure_tolerance`` · target; when that fails (a small packing can unjam on the way back)
 the relaxed overshoot is kept, so the final P is never below the tolerance band (summary
-``on_target`` says which).
+``on_target`` says which). ``viscous_damping`` > 0 adds velocity damping (a parameter; the
+paper's protocol is pure NVE).
 
 Protocols:
 - "frictional": μ throughout.
@@ -14,8 +17,9 @@ Protocols:
 - "agitated": random velocity kicks every ``agitation_every`` cycles until jamming, then plain cycles.
 
 Jamming criterion (documented, tested): the first relaxed state whose contact pressure exceeds
-``jamming_pressure`` (default 1e-4). An unjammed state relaxed to |F| < 1e-7 keeps a pressure
-of order the force tolerance (≲ 1e-6 here), while one strain step past jamming already gives
+``jamming_pressure`` (default 1e-4); with ``jamming_requires_relaxed=False`` a state stopped at
+``max_relax_steps`` counts too (for short caps, where states near jamming never fully relax).
+An unjammed state relaxed to |F| < 1e-7 keeps a pressure of order the force tolerance (≲ 1e-6 here), while one strain step past jamming already gives
 P ≈ k_n √R (R·strain)^{3/2} ≈ 1e-3 for the default k_n = 2e5, so the threshold sits between.
 """
 
@@ -53,7 +57,11 @@ class CompressSettings(BaseModel):
     force_tol: float = Field(1e-7, gt=0, description="paper: every |F|, |τ| < 1e-7")
     dt: float = Field(2e-4, gt=0)
     max_relax_steps: int = Field(2_000_000, gt=0, description="cap on MD steps of one relaxation")
+    final_relax_steps: int | None = Field(None, gt=0, description="cap for the final state and the settling "
+                                          "tries [max_relax_steps]")
     jamming_pressure: float = Field(1e-4, gt=0, description="relaxed P above this = jammed")
+    jamming_requires_relaxed: bool = Field(True, description="False: a state stopped at max_relax_steps also "
+                                           "counts (needed when the cap is short)")
     agitation_amplitude: float = Field(1e-3, ge=0, description="std of each velocity kick component")
     agitation_every: int = Field(10, gt=0, description="experiment: agitation every 10 compression steps")
     seed: int = Field(0, description="seed of the agitation kicks")
@@ -174,9 +182,9 @@ class Compressor:
         return self
 
     # ------------------------------------------------------------------ the cycles
-    def _relax(self) -> tuple[int, bool]:
+    def _relax(self, cap: int | None = None) -> tuple[int, bool]:
         s = self.settings
-        steps = self.sim.run(s.max_relax_steps, force_tol=s.force_tol)
+        steps = self.sim.run(cap or s.max_relax_steps, force_tol=s.force_tol)
         converged = bool(np.abs(self.sim.torques).max() < s.force_tol and
                          np.sum(self.sim.forces**2, axis=1).max() < s.force_tol**2)
         return steps, converged
@@ -194,7 +202,8 @@ class Compressor:
         return row
 
     def _check_jamming(self, row: dict) -> None:
-        if self.jammed or not row["converged"] or row["pressure"] <= self.settings.jamming_pressure:
+        s = self.settings
+        if self.jammed or row["pressure"] <= s.jamming_pressure or (s.jamming_requires_relaxed and not row["converged"]):
             return
         self.jammed = True
         self.log["jammed"][-1] = True
@@ -215,6 +224,10 @@ class Compressor:
         self._check_jamming(row)
         return row
 
+    @property
+    def _final_cap(self) -> int:
+        return self.settings.final_relax_steps or self.settings.max_relax_steps
+
     def _on_target(self, row: dict) -> bool:
         s = self.settings
         return abs(row["pressure"] - s.target_pressure) <= s.pressure_tolerance * s.target_pressure
@@ -229,7 +242,7 @@ class Compressor:
         friction, so tries never leave the last strain step).
         """
         s = self.settings
-        below = self.log["pressure"][-2] if len(self.log["pressure"]) > 1 else 0.0
+        below = next((p for p in reversed(self.log["pressure"][:-1]) if p < s.target_pressure), 0.0)
         lo, hi = (-s.strain_step, below), (0.0, row["pressure"])
         strain = 0.0
         for _ in range(20):
@@ -242,7 +255,7 @@ class Compressor:
             self.sim.run(1)
             self.sim.deform(math.exp(-(target_strain - strain)))
             strain = target_strain
-            steps, converged = self._relax()
+            steps, converged = self._relax(self._final_cap)
             self.settle_iterations += 1
             row = self._record(1 + steps, converged)
             if self._on_target(row):
@@ -260,35 +273,43 @@ class Compressor:
         t_start = time.perf_counter()
         t_saved = t_start
         done_here = 0
-        while self.phase == "compress":
-            if self.cycle >= s.max_cycles:
-                raise JamstressError(f"max_cycles = {s.max_cycles}: reached before the target pressure "
-                                     f"(P = {self.log['pressure'][-1]:.4g}); raise max_cycles or check the model")
-            row = self._cycle()
-            done_here += 1
-            if row["pressure"] >= s.target_pressure:
-                self.phase = "settle"
-            now = time.perf_counter()
-            if self.progress is not None:
-                self.progress({**row, "target_pressure": s.target_pressure, "elapsed": self.elapsed + now - t_start,
-                               "strain_step": s.strain_step, "phase": self.phase})
-            if self.checkpoint is not None and now - t_saved >= self.checkpoint_interval:
-                self.elapsed += now - t_start
-                t_start = t_saved = now
-                self.save_checkpoint()
-            if stop_after_cycles is not None and done_here >= stop_after_cycles and self.phase == "compress":
-                self.elapsed += time.perf_counter() - t_start
-                self.save_checkpoint()
-                return None
-        if self.phase == "settle":
-            last = {name: self.log[name][-1] for name in LOG_FIELDS}
-            if s.settle and not self._on_target(last):
-                overshoot = {name: value.copy() for name, value in self.sim._engine_state().items()}
-                if not self._on_target(self._settle(last)):
-                    # small packings can unjam when strain is given back: keep the relaxed overshoot
-                    self.sim._restore_engine_state(overshoot, self.sim.step, self.sim.rebuilds)
-                    self._record(0, last["converged"])
-            self.phase = "done"
+        while self.phase != "done":
+            while self.phase == "compress":
+                if self.cycle >= s.max_cycles:
+                    raise JamstressError(f"max_cycles = {s.max_cycles}: reached before the target pressure "
+                                         f"(P = {self.log['pressure'][-1]:.4g}); raise max_cycles or check the model")
+                row = self._cycle()
+                done_here += 1
+                if row["pressure"] >= s.target_pressure:
+                    self.phase = "settle"
+                now = time.perf_counter()
+                if self.progress is not None:
+                    self.progress({**row, "target_pressure": s.target_pressure, "elapsed": self.elapsed + now - t_start,
+                                   "strain_step": s.strain_step, "phase": self.phase})
+                if self.checkpoint is not None and now - t_saved >= self.checkpoint_interval:
+                    self.elapsed += now - t_start
+                    t_start = t_saved = now
+                    self.save_checkpoint()
+                if stop_after_cycles is not None and done_here >= stop_after_cycles and self.phase == "compress":
+                    self.elapsed += time.perf_counter() - t_start
+                    self.save_checkpoint()
+                    return None
+            if self.phase == "settle":
+                last = {name: self.log[name][-1] for name in LOG_FIELDS}
+                if not last["converged"] and self._final_cap > s.max_relax_steps:
+                    steps, converged = self._relax(self._final_cap)
+                    last = self._record(steps, converged)
+                    self._check_jamming(last)  # the first relaxed state may be this one
+                if last["pressure"] < (1 - s.pressure_tolerance) * s.target_pressure:
+                    self.phase = "compress"  # the relaxed state fell short: compress on
+                    continue
+                if s.settle and not self._on_target(last):
+                    overshoot = {name: value.copy() for name, value in self.sim._engine_state().items()}
+                    if not self._on_target(self._settle(last)):
+                        # small packings can unjam when strain is given back: keep the relaxed overshoot
+                        self.sim._restore_engine_state(overshoot, self.sim.step, self.sim.rebuilds)
+                        self._record(0, last["converged"])
+                self.phase = "done"
         self.elapsed += time.perf_counter() - t_start
         if self.checkpoint is not None:
             self.save_checkpoint()

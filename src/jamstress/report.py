@@ -92,6 +92,7 @@ def _scaled(obj, field, scale):
 def write_figures(figdir: Path, analyses: dict, table: dict, first_packings: dict) -> list[Path]:
     """The six figures (module doc) as PNG and PDF in ``figdir``; returns the PNG paths in order."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     from . import plotting
     from .packing import Packing
@@ -168,6 +169,8 @@ def write_figures(figdir: Path, analyses: dict, table: dict, first_packings: dic
     for ax, (xl, yl, title) in zip(axes, labels):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())  # minor labels of short log ranges overlap
+        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
         ax.set_title(title, fontsize=9)

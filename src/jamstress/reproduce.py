@@ -4,7 +4,8 @@ Presets (``PRESETS``; every value can be overridden):
 
 - ``quick``: the README's main job, sized to finish in ≤ 20 minutes on a 2-core machine. It keeps
   the paper's model, friction, target pressure and the two protocols, but uses a small N, a
-  coarser strain step and a looser force tolerance (values and the reason in ``PRESETS``).
+  coarser strain step, a looser force tolerance and capped relaxations (values and reasons in
+  ``PRESETS``).
 - ``paper``: the paper's protocol (N = 16000, strain step 2e-5, |F|, |τ| < 1e-7, P = 72) with
   16 samples per protocol (the paper does not state its count); long, resumable, meant for a
   cluster (``--scheduler``) or a GPU.
@@ -24,20 +25,36 @@ from .errors import fail
 from .protocols import PROTOCOLS
 
 PRESETS = {
-    # quick: small and coarse enough for 20 min on 2 cores; the protocol effect stays visible because
-    # it is made while the frictional gas is compressed, long before the tolerance matters.
-    "quick": {"n": 500, "samples": 6, "packing_fraction": 0.5, "strain_step": 2e-4, "force_tol": 1e-5,
-              "target_pressure": 72.0, "dt": 2e-4, "protocols": ["frictional", "frictionless-until-jamming"]},
-    "paper": {"n": 16000, "samples": 16, "packing_fraction": 0.3, "strain_step": 2e-5, "force_tol": 1e-7,
-              "target_pressure": 72.0, "dt": 2e-4, "protocols": ["frictional", "frictionless-until-jamming"]},
+    # quick: N = 500 and a 10x coarser strain step; each relaxation is capped at 20000 MD steps
+    # (4 time units: a finite-rate compression of ≈ 5e-5 per unit time, because near jamming the
+    # pure-NVE relaxations of the frictional gas take 10^6 steps and more), the final state is
+    # relaxed to the tolerance (up to 2e6 steps), and jamming is read from the capped states.
+    "quick": {"n": 500, "samples": 6, "packing_fraction": 0.5,
+              "protocols": ["frictional", "frictionless-until-jamming"],
+              "compress": {"strain_step": 2e-4, "force_tol": 1e-6, "target_pressure": 72.0,
+                           "max_relax_steps": 20_000, "final_relax_steps": 2_000_000,
+                           "jamming_requires_relaxed": False}},
+    # paper: every compress setting at its default, which is the paper's protocol
+    "paper": {"n": 16000, "samples": 16, "packing_fraction": 0.3,
+              "protocols": ["frictional", "frictionless-until-jamming"], "compress": {}},
 }
+TOP_LEVEL = ("n", "samples", "packing_fraction", "protocols")
 
 
 def preset_parameters(preset: str, **overrides) -> dict:
-    """The preset's parameters with the non-None ``overrides`` applied (validated later by EnsembleSpec)."""
+    """The preset's parameters with the non-None ``overrides`` applied: n, samples, packing_fraction,
+    protocols at the top, anything else into its compress settings (validated by EnsembleSpec)."""
     if preset not in PRESETS:
         raise fail("preset", preset, f"expected one of {', '.join(PRESETS)}")
-    params = {**PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
+    base = PRESETS[preset]
+    params = {**base, "compress": dict(base["compress"])}
+    for key, value in overrides.items():
+        if value is None:
+            continue
+        if key in TOP_LEVEL:
+            params[key] = value
+        else:
+            params["compress"][key] = value
     bad = [p for p in params["protocols"] if p not in PROTOCOLS]
     if bad:
         raise fail("protocols", bad[0], f"expected one of {', '.join(PROTOCOLS)}")
@@ -50,9 +67,7 @@ def specs_from(params: dict, master_seed: int, threads: int = 1, checkpoint_inte
     return [ensemble_spec(samples=params["samples"], master_seed=master_seed, threads=threads,
                           checkpoint_interval=checkpoint_interval,
                           packing={"n": params["n"], "packing_fraction": params["packing_fraction"]},
-                          compress={"protocol": proto, "strain_step": params["strain_step"],
-                                    "force_tol": params["force_tol"], "target_pressure": params["target_pressure"],
-                                    "dt": params["dt"]})
+                          compress={**params["compress"], "protocol": proto})
             for proto in params["protocols"]]
 
 
