@@ -149,6 +149,8 @@ def test_capped_relaxations_end_in_a_relaxed_state_on_target(relaxed_jamming):
     if relaxed_jamming:
         assert log["converged"][first]
     else:
-        assert np.all(log["pressure"][:first] <= 1e-4)
+        assert log["converged"][first] or log["rattler_fraction"][first] < 0.5
+        early = (log["pressure"][:first] > 1e-4) & (log["rattler_fraction"][:first] < 0.5)
+        assert not early.any()
     pk = res.packing
     assert pk.metadata["compression"]["jamming"]["cycle"] == log["cycle"][first]

@@ -18,7 +18,9 @@ Protocols:
 
 Jamming criterion (documented, tested): the first relaxed state whose contact pressure exceeds
 ``jamming_pressure`` (default 1e-4); with ``jamming_requires_relaxed=False`` a state stopped at
-``max_relax_steps`` counts too (for short caps, where states near jamming never fully relax).
+``max_relax_steps`` counts too if it has a rigid backbone: fewer than half of its particles are
+rattlers (a hot gas near jamming has pressure from binary collisions, but no backbone). This is
+for short caps, where states near jamming never fully relax.
 An unjammed state relaxed to |F| < 1e-7 keeps a pressure of order the force tolerance (≲ 1e-6 here), while one strain step past jamming already gives
 P ≈ k_n √R (R·strain)^{3/2} ≈ 1e-3 for the default k_n = 2e5, so the threshold sits between.
 """
@@ -203,8 +205,10 @@ class Compressor:
 
     def _check_jamming(self, row: dict) -> None:
         s = self.settings
-        if self.jammed or row["pressure"] <= s.jamming_pressure or (s.jamming_requires_relaxed and not row["converged"]):
+        if self.jammed or row["pressure"] <= s.jamming_pressure:
             return
+        if not row["converged"] and (s.jamming_requires_relaxed or row["rattler_fraction"] >= 0.5):
+            return  # an unrelaxed state counts only with a rigid backbone, not a gas of collisions
         self.jammed = True
         self.log["jammed"][-1] = True
         self.jamming = {"packing_fraction": row["packing_fraction"], "cycle": row["cycle"],
