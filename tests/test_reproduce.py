@@ -95,7 +95,7 @@ def test_presets_and_overrides():
     assert c.target_pressure == 72.0 and c.viscous_damping == 0.0 and c.jamming_requires_relaxed
     quick = preset_parameters("quick", samples=3, n=None, strain_step=1e-3)
     assert quick["samples"] == 3 and quick["n"] == PRESETS["quick"]["n"]
-    assert quick["compress"]["strain_step"] == 1e-3 and PRESETS["quick"]["compress"]["strain_step"] == 2e-4
+    assert quick["compress"]["strain_step"] == 1e-3 and PRESETS["quick"]["compress"]["strain_step"] == 3e-4
     with pytest.raises(JamstressError, match="preset = 'fast': expected one of quick, paper"):
         preset_parameters("fast")
     with pytest.raises(JamstressError, match="protocols = 'sheared'"):

@@ -14,7 +14,8 @@ import pegs`` then ``jamstress analyze``). Figures (PNG, and PDF next to them):
 Uncertainties: sample means carry the standard error over samples; S_P, S_τ and V_P carry
 the standard errors stored by ``analyze``; ν, η carry their fit errors. The protocol effect is
 stated as (a) the ratio of S_P/⟨P⟩² in the lowest k bin, frictional over frictionless-until-
-jamming, with its propagated error, and (b) η of both, each with the distance in standard errors.
+jamming, with its propagated error, (b) η of both, and (c) the ratio of V_P/⟨P⟩² at the largest R,
+each with the distance in standard errors; "shown" needs (a) and (b) beyond two standard errors.
 """
 
 from __future__ import annotations
@@ -78,9 +79,17 @@ def protocol_effect(analyses: dict, table: dict) -> dict | None:
     diff_sigma = (ra - rb) / math.hypot(ea, eb) if math.hypot(ea, eb) > 0 else math.nan
     (eta_a, eta_ea), (eta_b, eta_eb) = table[a]["eta"], table[b]["eta"]
     eta_sigma = (eta_b - eta_a) / math.hypot(eta_ea, eta_eb) if math.hypot(eta_ea, eta_eb) > 0 else math.nan
+    va, vb = analyses[a].get("pressure_variance"), analyses[b].get("pressure_variance")
+    vp = {}
+    if va is not None and vb is not None and len(va.R) and len(vb.R):
+        xa, xb = va.V[-1] / pa**2, vb.V[-1] / pb**2
+        exa, exb = va.stderr[-1] / pa**2, vb.stderr[-1] / pb**2
+        vp = {"r_max": float(va.R[-1]), "vp_ratio": float(xa / xb),
+              "vp_ratio_err": float(xa / xb * math.hypot(exa / xa, exb / xb)),
+              "vp_difference_sigma": float((xa - xb) / math.hypot(exa, exb))}
     return {"k_min": float(sa.k[ia]), "sp_ratio": float(ratio), "sp_ratio_err": float(ratio_err),
             "sp_difference_sigma": float(diff_sigma), "eta_frictional": eta_a, "eta_frictionless": eta_b,
-            "eta_difference_sigma": float(eta_sigma),
+            "eta_difference_sigma": float(eta_sigma), **vp,
             "shown": bool(diff_sigma > 2 and eta_sigma > 2)}
 
 
@@ -214,7 +223,10 @@ def _effect_text(effect: dict | None) -> str:
             f"packings is {effect['sp_ratio']:.2f} ± {effect['sp_ratio_err']:.2f} times that of the "
             f"frictionless-until-jamming packings ({effect['sp_difference_sigma']:.1f} standard errors apart); "
             f"η = {effect['eta_frictional']:.2f} (frictional) vs {effect['eta_frictionless']:.2f} "
-            f"(frictionless until jamming), {effect['eta_difference_sigma']:.1f} standard errors apart.")
+            f"(frictionless until jamming), {effect['eta_difference_sigma']:.1f} standard errors apart"
+            + (f"; at the largest R = {effect['r_max']:.2f}, V_P/⟨P⟩² of the frictional packings is "
+               f"{effect['vp_ratio']:.2f} ± {effect['vp_ratio_err']:.2f} times the other "
+               f"({effect['vp_difference_sigma']:.1f} standard errors apart)" if "vp_ratio" in effect else "") + ".")
 
 
 def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dict, command: str,

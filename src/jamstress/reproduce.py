@@ -25,13 +25,14 @@ from .errors import fail
 from .protocols import PROTOCOLS
 
 PRESETS = {
-    # quick: N = 500 and a 10x coarser strain step; each relaxation is capped at 20000 MD steps
-    # (4 time units: a finite-rate compression of ≈ 5e-5 per unit time, because near jamming the
+    # quick: N = 400 and a 15x coarser strain step; each relaxation is capped at 20000 MD steps
+    # (4 time units: a finite-rate compression of ≈ 7.5e-5 per unit time, because near jamming the
     # pure-NVE relaxations of the frictional gas take 10^6 steps and more), the final state is
     # relaxed to the tolerance (up to 2e6 steps), and jamming is read from the capped states.
-    "quick": {"n": 500, "samples": 6, "packing_fraction": 0.5,
+    # Measured: ≈ 2–6 min per sample on one core (N = 500, strain step 2e-4: 6 min under load).
+    "quick": {"n": 400, "samples": 6, "packing_fraction": 0.5,
               "protocols": ["frictional", "frictionless-until-jamming"],
-              "compress": {"strain_step": 2e-4, "force_tol": 1e-6, "target_pressure": 72.0,
+              "compress": {"strain_step": 3e-4, "force_tol": 1e-6, "target_pressure": 72.0,
                            "max_relax_steps": 20_000, "final_relax_steps": 2_000_000,
                            "jamming_requires_relaxed": False}},
     # paper: every compress setting at its default, which is the paper's protocol
