@@ -28,18 +28,25 @@ def _min_image(d, length):
 
 
 @numba.njit(cache=True)
+def wrap_coordinate(x, length):
+    """x wrapped into [0, length) (LAMMPS' remap: x += L if x < 0, x −= L if x ≥ L)."""
+    if x < 0.0:
+        x += length
+    elif x >= length:
+        x -= length
+    if x >= length or x < 0.0:  # far outside (user moved it): fall back to modulo
+        x = x % length
+        if x >= length:
+            x = 0.0
+    return x
+
+
+@numba.njit(cache=True)
 def wrap_positions(pos, box):
-    """Wrap positions into [0, L) in place (LAMMPS' remap: x += L if x < 0, x −= L if x ≥ L)."""
+    """Wrap positions into [0, L) in place, coordinate by coordinate (``wrap_coordinate``)."""
     for i in range(pos.shape[0]):
         for a in range(2):
-            if pos[i, a] < 0.0:
-                pos[i, a] += box[a]
-            elif pos[i, a] >= box[a]:
-                pos[i, a] -= box[a]
-            if pos[i, a] >= box[a] or pos[i, a] < 0.0:  # far outside (user moved it): fall back to modulo
-                pos[i, a] = pos[i, a] % box[a]
-                if pos[i, a] >= box[a]:
-                    pos[i, a] = 0.0
+            pos[i, a] = wrap_coordinate(pos[i, a], box[a])
 
 
 @numba.njit(cache=True)

@@ -290,16 +290,28 @@ class Compressor:
 
 
 def compress(packing: Packing, model: HertzMindlin, protocol: str = "frictional", *,
-             checkpoint=None, checkpoint_interval: float = 300.0, progress=None, **settings) -> CompressionResult:
+             checkpoint=None, checkpoint_interval: float = 300.0, progress=None, backend: str = "numba",
+             **settings) -> CompressionResult:
     """Compress ``packing`` quasi-statically with ``protocol`` until the target pressure (module docstring).
 
     Keyword settings are those of ``CompressSettings`` (target_pressure=72, strain_step=2e-5,
     force_tol=1e-7, dt=2e-4, ...). Returns a CompressionResult (final packing, per-cycle log, summary).
+    ``backend="cuda"`` runs the whole protocol on the GPU (``jamstress.cuda.compress_batch``; no
+    checkpoints, ``progress`` gets each log row).
     """
     if not isinstance(packing, Packing):
         raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
     if not isinstance(model, HertzMindlin):
         raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
     s = settings_from(protocol=protocol, **settings)
+    if backend == "cuda":
+        if checkpoint is not None:
+            raise fail("checkpoint", str(checkpoint), "checkpoints are written by the numba backend only")
+        from .cuda import compress_batch  # imports numba.cuda only when asked for
+
+        report = None if progress is None else (lambda system, row: progress(row))
+        return compress_batch([packing], model, [s], progress=report)[0]
+    if backend != "numba":
+        raise fail("backend", backend, "expected 'numba' or 'cuda'")
     return Compressor(packing, model, s, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
                       progress=progress).run()

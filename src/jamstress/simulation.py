@@ -13,6 +13,7 @@ from .model import HertzMindlin
 from .packing import INERTIA_FACTOR, Contacts, Packing
 
 
+BACKENDS = ("numba", "cuda")
 PARALLEL_MIN_PARTICLES = 8000  # below this, threads cost more in synchronisation than they save (measured)
 
 
@@ -29,16 +30,21 @@ class Simulation:
     skin    : Verlet skin (default 0.3 × smallest radius)
     threads : numba threads (default: 1 below PARALLEL_MIN_PARTICLES particles, else all cores);
               1 selects serial kernels without threading overhead; results do not depend on it
+    backend : "numba" (CPU kernels) or "cuda" (``run`` uploads the state to the GPU engine of
+              ``jamstress.cuda``, runs there and downloads it; setup and views stay on the CPU)
     """
 
     def __init__(self, packing: Packing, model: HertzMindlin, dt: float, *, skin: float | None = None,
-                 threads: int | None = None, check_dt: bool = True):
+                 threads: int | None = None, check_dt: bool = True, backend: str = "numba"):
         if not isinstance(packing, Packing):
             raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
         if not packing.periodic:
             raise fail("packing.periodic", False, "the engine simulates periodic packings only")
         if not isinstance(model, HertzMindlin):
             raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
+        if backend not in BACKENDS:
+            raise fail("backend", backend, f"expected one of {BACKENDS}")
+        self.backend = backend
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise fail("dt", dt, "the time step must be a positive number")
         r_min = float(packing.radii.min())
@@ -148,6 +154,10 @@ class Simulation:
                       self.forces, self.torques)
 
     def _run(self, n_steps: int, force_tol: float) -> int:
+        if self.backend == "cuda":
+            from .cuda.batch import run_simulation  # imports numba.cuda only when asked for
+
+            return run_simulation(self, n_steps, force_tol)
         m = self.model
         out = engine.run_steps(
             n_steps, force_tol, self.positions, self.velocities, self.omegas, self.forces, self.torques,
