@@ -365,8 +365,8 @@ FAIL_TEXT = {K.FAIL_BOX: "the strain step makes the box smaller than two interac
              K.FAIL_SETTLE: "the first cycle already passed the target pressure; start from a looser packing"}
 
 
-def compress_batch(packings, model, settings_list, *, slot_capacity: int | None = None,
-                   chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None) -> list[CompressionResult]:
+def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None,
+                   **batch_options) -> list[CompressionResult]:
     """``protocols.compress`` for B packings at once on the GPU, each with its own settings.
 
     packings      : list of periodic Packing
@@ -374,6 +374,7 @@ def compress_batch(packings, model, settings_list, *, slot_capacity: int | None 
     settings_list : list of CompressSettings or dicts of compress settings (protocol "frictional" or
                     "frictionless-until-jamming"), one per packing
     progress      : optional ``progress(system, row)`` with each per-cycle log row
+    batch_options : DeviceBatch's slot_capacity, cell_capacity, growth_margin, log_capacity
     Returns one CompressionResult per packing (same log fields and summary as the CPU engine).
     """
     packings = list(packings)
@@ -398,7 +399,7 @@ def compress_batch(packings, model, settings_list, *, slot_capacity: int | None 
             raise fail(f"settings_list[{k}].protocol", s.protocol, f"the cuda backend runs {tuple(PROTOCOL_CODE)}")
         start = m.with_mu(0.0) if s.protocol == "frictionless-until-jamming" else m
         sims.append(Simulation(p, start, s.dt, skin=s.skin))
-    batch = DeviceBatch(sims, slot_capacity=slot_capacity)
+    batch = DeviceBatch(sims, **batch_options)
     batch.compress(settings, models, chunk_steps=chunk_steps, progress=progress)
     batch.download()
     for b, code in batch.failures():

@@ -1,0 +1,175 @@
+"""Scenarios of the CUDA engine tests, each runnable by both engines ("numba" or "cuda").
+
+The test process runs them with the numba engine; ``python tests/cuda_scenarios.py OUT.npz``
+runs them all with the cuda engine (under ``NUMBA_ENABLE_CUDASIM=1`` on a machine without a GPU)
+and saves every returned array as ``<scenario>/<name>``. Sizes are tiny: the simulator executes
+each GPU thread as a Python thread.
+"""
+
+import functools
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+import jamstress as js  # noqa: E402
+from conftest import overlapping_packing  # noqa: E402
+
+STATE = ("positions", "velocities", "omegas", "forces", "torques", "_spring", "_partner", "_row_start",
+         "_pair_force", "_touch", "box")
+
+
+def _state(sim, prefix=""):
+    out = {prefix + name: np.asarray(getattr(sim, name)).copy() for name in STATE}
+    out[prefix + "rebuilds"] = np.array(sim.rebuilds)
+    out[prefix + "step"] = np.array(sim.step)
+    return out
+
+
+def forces(engine):
+    """Two lever-arm conventions: 10 steps, snapshot, one more step (the tests redo it with naive.py)."""
+    out = {}
+    p = overlapping_packing(n=30, seed=3)
+    for lever in ("seed", "lammps"):
+        model = js.HertzMindlin(kn=2e5, gamma_n=30.0, mu=0.3, lever_arm=lever)
+        sim = js.Simulation(p, model, dt=5e-5, check_dt=False, backend=engine)
+        sim.run(10)
+        out.update(_state(sim, f"{lever}_before_"))
+        sim.run(1)
+        out.update(_state(sim, f"{lever}_after_"))
+    return out
+
+
+def rebuilds(engine):
+    """A hot dense packing with a tiny skin (a rebuild every few steps), two systems in one batch, chunks of 7 steps."""
+    packings = [overlapping_packing(n=30, seed=7, v_scale=2.0), overlapping_packing(n=24, seed=8, v_scale=2.0)]
+    model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
+    sims = [js.Simulation(p, model, dt=5e-5, check_dt=False, skin=0.005) for p in packings]
+    if engine == "cuda":
+        from jamstress.cuda import DeviceBatch
+
+        batch = DeviceBatch(sims)
+        batch.run(40, chunk_steps=7)
+        batch.download()
+    else:
+        for sim in sims:
+            sim.run(40)
+    out = {}
+    for k, sim in enumerate(sims):
+        out.update(_state(sim, f"s{k}_"))
+    return out
+
+
+def growth(engine):
+    """A fast gas whose longest neighbor row grows from 1 to 3; capacities start at the bare minimum
+    (1 cell slot, slots = current need, no margin) and must grow on the device."""
+    p = js.Packing.random(n=30, packing_fraction=0.5, seed=3)
+    p = p.replace(velocities=20.0 * np.random.default_rng(3).normal(size=(30, 2)))
+    model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
+    sim = js.Simulation(p, model, dt=2e-4, check_dt=False, skin=0.05)
+    out = {"initial_need": np.array(int(np.bincount(np.concatenate([
+        np.repeat(np.arange(p.n), np.diff(sim._row_start)), sim._partner]), minlength=p.n).max()))}
+    if engine == "cuda":
+        from jamstress.cuda import DeviceBatch
+
+        batch = DeviceBatch([sim], slot_capacity=1, cell_capacity=1, growth_margin=0)
+        batch.run(60, chunk_steps=60)
+        batch.download()
+        out.update(regrowths=np.array(batch.regrowths), slot_capacity=np.array(batch.slot_capacity),
+                   cell_capacity=np.array(batch.cell_capacity))
+    else:
+        sim.run(60)
+    out.update(_state(sim))
+    out["max_row"] = np.array(int(np.bincount(np.concatenate([
+        np.repeat(np.arange(p.n), np.diff(sim._row_start)), sim._partner]), minlength=p.n).max()))
+    return out
+
+
+PROTOCOL_SETTINGS = [
+    dict(protocol="frictional", target_pressure=1.0, strain_step=0.004, force_tol=1e-3, max_relax_steps=15),
+    dict(protocol="frictionless-until-jamming", target_pressure=1.0, strain_step=0.004, force_tol=1e-3,
+         max_relax_steps=10),
+]
+
+
+@functools.lru_cache(maxsize=None)
+def protocol_start(seed, expand):
+    """A 16-disk frictionless packing compressed to P ≈ 0.5, then expanded: a few cycles from jamming."""
+    model = js.HertzMindlin(mu=0.0)
+    p = js.Packing.random(n=16, packing_fraction=0.5, seed=seed)
+    q = js.compress(p, model, target_pressure=0.5, strain_step=0.009, force_tol=1e-3, max_relax_steps=300,
+                    settle=False).packing
+    return js.Packing(box=(q.box[0] * expand, q.box[1] * expand), positions=q.positions * expand, radii=q.radii)
+
+
+def protocol(engine, chunk_steps=1000, log_capacity=256):
+    """Two systems, two protocols and targets, compress → relax → (jam, friction on) → target → settle → done."""
+    packings = [protocol_start(1, 1.01), protocol_start(6, 1.005)]
+    model = js.HertzMindlin()
+    if engine == "cuda":
+        from jamstress.cuda import compress_batch
+
+        results = compress_batch(packings, model, PROTOCOL_SETTINGS, chunk_steps=chunk_steps,
+                                 log_capacity=log_capacity)
+    else:
+        results = [js.compress(p, model, **s) for p, s in zip(packings, PROTOCOL_SETTINGS)]
+    out = {}
+    for k, r in enumerate(results):
+        for name, values in r.log.items():
+            out[f"s{k}_log_{name}"] = np.asarray(values)
+        q = r.packing
+        out.update({f"s{k}_positions": q.positions, f"s{k}_velocities": q.velocities, f"s{k}_omegas": q.omegas,
+                    f"s{k}_spring": q.contacts.spring, f"s{k}_contact_i": q.contacts.i,
+                    f"s{k}_box": np.array(q.box),
+                    f"s{k}_cycles": np.array(r.summary["cycles"]),
+                    f"s{k}_settle_iterations": np.array(r.summary["settle_iterations"]),
+                    f"s{k}_jamming_cycle": np.array(r.summary["jamming"].get("cycle", -1))})
+    return out
+
+
+def protocol_small_chunks(engine):
+    """The protocol scenario relaunched every 3 steps and every 2 log rows (cuda only): must not change anything."""
+    return protocol(engine, chunk_steps=3, log_capacity=2)
+
+
+SCENARIOS = {"forces": forces, "rebuilds": rebuilds, "growth": growth, "protocol": protocol, "protocol_small_chunks": protocol_small_chunks}
+
+
+def run_all(engine: str, path: Path) -> None:
+    arrays = {}
+    for name, scenario in SCENARIOS.items():
+        t0 = time.perf_counter()
+        for key, value in scenario(engine).items():
+            arrays[f"{name}/{key}"] = value
+        arrays[f"{name}/seconds"] = np.array(time.perf_counter() - t0)
+    np.savez(path, **arrays)
+
+
+def _yielding_block_manager() -> None:
+    """Let the simulator's block manager give up the GIL while it polls its threads.
+
+    numba's simulator runs each GPU thread as a Python thread and a manager loop that polls
+    ``is_alive`` of every thread without sleeping; it starves the workers (measured: 42 s for the
+    protocol scenario instead of 2 s). A ``sleep(0)`` in that poll changes nothing else.
+    """
+    from numba.cuda.simulator import kernel as simulator_kernel
+
+    thread_type = getattr(simulator_kernel, "BlockThread", None)
+    if thread_type is None:
+        return
+    is_alive = threading.Thread.is_alive
+
+    def polite_is_alive(self):
+        time.sleep(0)
+        return is_alive(self)
+
+    thread_type.is_alive = polite_is_alive
+
+
+if __name__ == "__main__":
+    _yielding_block_manager()
+    run_all("cuda", Path(sys.argv[1]))

@@ -1,0 +1,206 @@
+"""CUDA engine (jamstress.cuda): parity with the numba engine and the naive reference, batches, protocol.
+
+The CPU-only runs use numba's CUDA simulator, which numba enables only if NUMBA_ENABLE_CUDASIM=1
+is set before numba is first imported: that cannot be switched on inside this test process
+(numba is already imported, and the other tests need the real CPU compiler). So one subprocess
+(``tests/cuda_scenarios.py``) runs every scenario on the simulated GPU and saves its arrays; the
+tests below run the same scenarios with the numba engine here and compare (trackpy style: one
+class, every engine). Sizes are tiny: the simulator runs each GPU thread as a Python thread.
+Tests marked ``gpu`` need a real GPU with numba-cuda (``pytest -m gpu``).
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cuda_scenarios as scenarios
+import jamstress as js
+import naive
+
+HERE = Path(__file__).parent
+
+
+@pytest.fixture(scope="session")
+def simulated(tmp_path_factory):
+    """Every scenario run once on numba's CUDA simulator (one subprocess), as {scenario: {name: array}}."""
+    out = tmp_path_factory.mktemp("cuda_sim") / "scenarios.npz"
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1",
+               PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    run = subprocess.run([sys.executable, str(HERE / "cuda_scenarios.py"), str(out)], env=env,
+                         capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    data = np.load(out)
+    result = {}
+    for key in data.files:
+        scenario, name = key.split("/", 1)
+        result.setdefault(scenario, {})[name] = data[key]
+    return result
+
+
+@pytest.fixture(scope="session")
+def on_numba():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = scenarios.SCENARIOS[name]("numba")
+        return cache[name]
+
+    return get
+
+
+@pytest.fixture(params=["numba", "cuda"])
+def engine_run(request, simulated, on_numba):
+    """The scenario results of one engine: ``engine_run(name) -> dict``."""
+    if request.param == "cuda":
+        return lambda name: simulated[name]
+    return on_numba
+
+
+def _springs(state, prefix):
+    rows = np.repeat(np.arange(len(state[prefix + "positions"])), np.diff(state[prefix + "_row_start"]))
+    touch = state[prefix + "_touch"]
+    return {(int(i), int(j)): s for i, j, s in zip(rows[touch], state[prefix + "_partner"][touch],
+                                                    state[prefix + "_spring"][touch])}
+
+
+class TestEngineParity:
+    """Physics every engine must reproduce; the cuda engine on the simulator, bit for bit like numba."""
+
+    @pytest.mark.parametrize("lever", ["seed", "lammps"])
+    def test_step_matches_naive_reference(self, engine_run, lever):
+        """One step after 10: forces, torques and springs equal the O(N²) vector reference of DESIGN §2.2."""
+        r = engine_run("forces")
+        b, a = f"{lever}_before_", f"{lever}_after_"
+        p = scenarios.overlapping_packing(n=30, seed=3)
+        model = js.HertzMindlin(kn=2e5, gamma_n=30.0, mu=0.3, lever_arm=lever)
+        dt = 5e-5
+        vel = r[b + "velocities"] + 0.5 * dt * r[b + "forces"] / p.masses[:, None]
+        om = r[b + "omegas"] + 0.5 * dt * r[b + "torques"] / p.inertia
+        pos = r[b + "positions"] + dt * vel
+        f_ref, t_ref, s_ref = naive.all_forces(pos, vel, om, p.radii, p.masses, r[b + "box"], _springs(r, b), model, dt)
+        assert np.abs(r[a + "forces"] - f_ref).max() <= 1e-11 * np.abs(f_ref).max()
+        assert np.abs(r[a + "torques"] - t_ref).max() <= 1e-11 * np.abs(t_ref).max()
+        s_engine = _springs(r, a)
+        assert set(s_engine) == set(s_ref) and any(np.any(s != 0) for s in s_ref.values())
+        assert max(np.abs(s_engine[k] - s_ref[k]).max() for k in s_ref) <= 1e-11 * max(
+            np.abs(np.array(list(s_ref.values()))).max(), 1e-300)
+        assert int(r[a + "step"]) == 11
+
+    def test_history_survives_rebuilds(self, engine_run):
+        """Tiny skin: many rebuilds; Newton's third law and the Coulomb bound hold, springs are carried."""
+        r = engine_run("rebuilds")
+        model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
+        for k in (0, 1):
+            s = f"s{k}_"
+            assert int(r[s + "rebuilds"]) >= 8
+            assert np.abs(r[s + "forces"].sum(axis=0)).max() <= 1e-11 * np.abs(r[s + "forces"]).max()
+            touch = r[s + "_touch"]
+            assert touch.sum() > 10 and np.any(r[s + "_spring"][touch] != 0)
+            rows = np.repeat(np.arange(len(r[s + "positions"])), np.diff(r[s + "_row_start"]))
+            d = naive.min_image(r[s + "positions"][rows] - r[s + "positions"][r[s + "_partner"]], r[s + "box"])
+            n = d / np.linalg.norm(d, axis=1)[:, None]
+            f = r[s + "_pair_force"]
+            fn = np.sum(f * n, axis=1)
+            ft = np.linalg.norm(f - fn[:, None] * n, axis=1)
+            assert np.all(ft[touch] <= model.mu * np.abs(fn[touch]) * (1 + 1e-12))
+
+    def test_capacity_growth(self, engine_run):
+        """A gas whose longest neighbor row grows from 1 to 3 partners: the lists follow (and on the device the
+        slots grow from the bare minimum), every pair within reach is listed."""
+        r = engine_run("growth")
+        assert int(r["initial_need"]) == 1 and int(r["max_row"]) == 3
+        assert int(r["rebuilds"]) >= 20
+        rows = np.repeat(np.arange(len(r["positions"])), np.diff(r["_row_start"]))
+        listed = set(zip(rows.tolist(), r["_partner"].tolist()))
+        p = js.Packing.random(n=30, packing_fraction=0.5, seed=3)
+        d = naive.min_image(r["positions"][:, None] - r["positions"][None], r["box"])
+        touching = np.hypot(d[..., 0], d[..., 1]) < p.radii[:, None] + p.radii[None]
+        i, j = np.nonzero(np.triu(touching, 1))
+        assert set(zip(i.tolist(), j.tolist())) <= listed
+
+    def test_protocol_reaches_target_like_protocols_py(self, engine_run):
+        """Two systems, frictional and frictionless-until-jamming: cycles, jamming, settle, final pressure."""
+        r = engine_run("protocol")
+        for k, s in enumerate(scenarios.PROTOCOL_SETTINGS):
+            jammed = r[f"s{k}_log_jammed"].astype(bool)
+            assert jammed[-1] and int(r[f"s{k}_jamming_cycle"]) >= 1
+            pressure = r[f"s{k}_log_pressure"]
+            assert pressure[np.argmax(jammed)] > 1e-4  # the jamming criterion of protocols.py
+            assert np.all(pressure[~jammed] <= 1e-4)
+            assert int(r[f"s{k}_settle_iterations"]) >= 1
+            assert np.all(np.diff(r[f"s{k}_log_cycle"]) >= 0)
+            assert np.all(r[f"s{k}_log_md_steps"] <= s["max_relax_steps"] + 1)
+            assert np.all(r[f"s{k}_log_max_force"][r[f"s{k}_log_converged"]] < s["force_tol"])
+
+
+class TestCudaEqualsNumba:
+    """The simulated GPU gives the numba engine's bits (except tree-summed log scalars) and ignores chunking."""
+
+    @pytest.mark.parametrize("scenario", ["forces", "rebuilds", "growth"])
+    def test_state_bitwise(self, simulated, on_numba, scenario):
+        gpu, cpu = simulated[scenario], on_numba(scenario)
+        for name in cpu:
+            assert np.array_equal(gpu[name], cpu[name]), name
+
+    def test_slots_grew_on_device(self, simulated):
+        r = simulated["growth"]
+        assert int(r["regrowths"]) >= 2 and int(r["slot_capacity"]) == 3 and int(r["cell_capacity"]) > 1
+
+    def test_protocol_log_and_final_state(self, simulated, on_numba):
+        gpu, cpu = simulated["protocol"], on_numba("protocol")
+        for name in cpu:
+            if name.endswith(("log_pressure", "log_kinetic_energy")):
+                # virial and kinetic energy are fixed-shape tree sums on the device, serial sums on the CPU
+                np.testing.assert_allclose(gpu[name], cpu[name], rtol=1e-13, atol=1e-16)
+            else:
+                assert np.array_equal(gpu[name], cpu[name]), name
+
+    def test_chunk_length_does_not_matter(self, simulated):
+        """Relaunching every 3 steps and draining the log every 2 rows changes no bit."""
+        whole, chunked = simulated["protocol"], simulated["protocol_small_chunks"]
+        assert whole.keys() - {"seconds"} == chunked.keys() - {"seconds"}
+        for name in whole:
+            if name != "seconds":
+                assert np.array_equal(whole[name], chunked[name]), name
+
+
+def test_backend_errors_are_one_line():
+    p = js.Packing.random(n=20, packing_fraction=0.3, seed=0)
+    with pytest.raises(js.JamstressError, match="backend = 'gpu'"):
+        js.Simulation(p, js.HertzMindlin(), dt=1e-4, backend="gpu")
+    with pytest.raises(js.JamstressError, match="checkpoint"):
+        js.compress(p, js.HertzMindlin(), backend="cuda", checkpoint="x.h5")
+
+
+@pytest.mark.gpu
+class TestRealGPU:
+    """On a real GPU (numba-cuda): FMA contraction allows last-bit differences from the CPU engine."""
+
+    def test_parity_and_run_to_run_identity(self):
+        from numba import cuda
+
+        if not cuda.is_available():
+            pytest.skip("no CUDA device")
+        from jamstress.cuda import DeviceBatch
+
+        p = scenarios.overlapping_packing(n=2000, seed=1)
+        model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
+        cpu = js.Simulation(p, model, dt=5e-5, check_dt=False)
+        cpu.run(200)
+        runs = []
+        for _ in range(2):
+            sim = js.Simulation(p, model, dt=5e-5, check_dt=False)
+            batch = DeviceBatch([sim])
+            batch.run(200)
+            batch.download()
+            runs.append(sim)
+        for name in ("positions", "velocities", "omegas", "forces", "torques", "_spring"):
+            assert np.array_equal(getattr(runs[0], name), getattr(runs[1], name)), name
+        scale = np.abs(cpu.forces).max()
+        assert np.abs(runs[0].forces - cpu.forces).max() <= 1e-9 * scale
+        assert np.abs(naive.min_image(runs[0].positions - cpu.positions, cpu.box)).max() <= 1e-12
