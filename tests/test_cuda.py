@@ -9,6 +9,7 @@ class, every engine). Sizes are tiny: the simulator runs each GPU thread as a Py
 Tests marked ``gpu`` need a real GPU with numba-cuda (``pytest -m gpu``).
 """
 
+import json
 import os
 import subprocess
 import sys
@@ -204,3 +205,23 @@ class TestRealGPU:
         scale = np.abs(cpu.forces).max()
         assert np.abs(runs[0].forces - cpu.forces).max() <= 1e-9 * scale
         assert np.abs(naive.min_image(runs[0].positions - cpu.positions, cpu.box)).max() <= 1e-12
+
+
+def test_gpu_verify_smoke(tmp_path):
+    """benchmarks/gpu_verify.py end to end at tiny sizes on the simulator: every section reports, no errors,
+    and the simulated GPU equals the CPU engine bit for bit and itself run to run."""
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1",
+               PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    run = subprocess.run([sys.executable, str(HERE.parent / "benchmarks" / "gpu_verify.py"), "--smoke",
+                          "--out", str(tmp_path)], env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    record = json.loads((tmp_path / "gpu_verify.json").read_text())
+    assert (tmp_path / "gpu_verify.md").read_text().startswith("| section |")
+    sections = ("info", "parity", "identity", "throughput", "protocol_1", "protocol_2")
+    assert not [name for name in sections if "error" in record[name] or "skipped" in record[name]]
+    for steps in ("1", "5"):
+        parity = record["parity"][f"after_{steps}_steps"]
+        assert parity["force_rel"] == 0.0 and parity["torque_rel"] == 0.0 and parity["position_rel_box"] == 0.0
+    assert all(record["identity"]["bitwise_identical"].values())
+    assert record["throughput"]["single_40"]["gpu_particle_steps_per_s"] > 0
+    assert record["protocol_2"]["cycles_per_system"] >= 1 and record["protocol_2"]["packing_fraction_reached"] > 0.3

@@ -199,10 +199,12 @@ class DeviceBatch:
         self.regrowths += 1
 
     # ------------------------------------------------------------------ running
-    def _advance(self, chunk_steps: int, progress=None) -> None:
-        """Launch chunks until no system runs; drain logs, grow on overflow (then redo the interrupted rebuild)."""
+    def _advance(self, chunk_steps: int, progress=None, max_seconds: float | None = None) -> None:
+        """Launch chunks until no system runs (or ``max_seconds`` have passed: then the systems stay mid-run);
+        drain logs, grow on overflow (then redo the interrupted rebuild)."""
         if not (isinstance(chunk_steps, int) and chunk_steps >= 1):
             raise fail("chunk_steps", chunk_steps, "must be a positive integer")
+        t0 = time.perf_counter()
         args = self._kernel_args()
         blocks = _cooperative_blocks([np.int64(0), np.int64(0)] + args, self.d["system"].shape[0] // K.BLOCK)
         resume = 0
@@ -218,7 +220,7 @@ class DeviceBatch:
             if status[K.S_OVERFLOW] or status[K.S_LOG_FULL]:
                 status[[K.S_OVERFLOW, K.S_NEED_SLOTS, K.S_NEED_CELL, K.S_LOG_FULL]] = 0
                 self.d["status"].copy_to_device(status)
-            elif status[K.S_ACTIVE] == 0:
+            elif status[K.S_ACTIVE] == 0 or (max_seconds is not None and time.perf_counter() - t0 >= max_seconds):
                 return
 
     def _drain_logs(self, progress) -> None:
@@ -226,9 +228,8 @@ class DeviceBatch:
         filled = sys_int[:, K.I_LOG_COUNT]
         if not filled.any():
             return
-        log = self.d["log"].copy_to_host()
         for b in np.nonzero(filled)[0]:
-            for row in log[b, :filled[b]]:
+            for row in self.d["log"][b, :filled[b]].copy_to_host():
                 entry = self._log_entry(b, row)
                 self.logs[b].append(entry)
                 if progress is not None:
@@ -284,9 +285,10 @@ class DeviceBatch:
         return [int(s) for s in self.d["sys_int"].copy_to_host()[:, K.I_STEPS]]
 
     def compress(self, settings: list[CompressSettings], models: list[HertzMindlin], *,
-                 chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None) -> None:
-        """The protocol of protocols.Compressor for every system (its own settings and target model) until done.
-        Per-cycle logs land in ``self.logs``; ``progress(system, row)`` is called for each row."""
+                 chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None, max_seconds: float | None = None) -> None:
+        """The protocol of protocols.Compressor for every system (its own settings and target model) until done
+        (or until ``max_seconds``, for timing). Per-cycle logs land in ``self.logs``; ``progress(system, row)``
+        is called for each row."""
         for k, s in enumerate(settings):
             if s.protocol not in PROTOCOL_CODE:
                 raise fail(f"settings[{k}].protocol", s.protocol, f"the cuda backend runs {tuple(PROTOCOL_CODE)}")
@@ -303,7 +305,7 @@ class DeviceBatch:
                                                      s.pressure_tolerance, model.mu, 1.0 - s.strain_step, np.nan)
 
         self._start_phase(setup)
-        self._advance(chunk_steps, progress)
+        self._advance(chunk_steps, progress, max_seconds)
 
     def failures(self) -> list[tuple[int, int]]:
         """(system, fail code) of every system that stopped with an error (kernels.FAIL_*)."""
