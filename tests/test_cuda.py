@@ -190,7 +190,7 @@ class TestRealGPU:
         from jamstress.cuda import DeviceBatch
 
         p = scenarios.overlapping_packing(n=2000, seed=1)
-        model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
+        model = js.HertzMindlin(kn=2e5, gamma_n=5000.0, mu=0.5)  # strongly damped: rounding differences stay small
         cpu = js.Simulation(p, model, dt=5e-5, check_dt=False)
         cpu.run(200)
         runs = []

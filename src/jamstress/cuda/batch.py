@@ -1,8 +1,9 @@
 """Host side of the CUDA engine: ``DeviceBatch`` (B systems on one GPU) and ``compress_batch``.
 
 Each system starts as a CPU ``Simulation`` (the LAMMPS-like setup: list build and a force call
-without history increment), is uploaded in the layout of ``kernels.py``, advanced on the device in
-chunks of steps, and downloaded back into the same ``Simulation`` (positions, velocities, forces,
+without history increment, so the first neighbor list is the host's), is uploaded in the layout of
+``kernels.py``, advanced on the device in chunks of steps (every later list is built on the device),
+and downloaded back into the same ``Simulation`` (positions, velocities, forces,
 the half pair list with its springs), so every CPU view (``packing``, ``contacts``,
 ``contact_summary``, ``save``) works on the result.
 """
