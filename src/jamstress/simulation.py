@@ -13,6 +13,7 @@ from .model import HertzMindlin
 from .packing import INERTIA_FACTOR, Contacts, Packing
 
 
+BACKENDS = ("numba", "cuda")
 PARALLEL_MIN_PARTICLES = 8000  # below this, threads cost more in synchronisation than they save (measured)
 
 
@@ -32,16 +33,25 @@ class Simulation:
     viscous_damping : rate γ (1/time) of a background velocity damping: after every step
               v ← v e^{−γ dt}, ω ← ω e^{−γ dt} (a splitting of dv/dt = F/m − γ v); forces stay the
               contact forces, so relaxation criteria keep their meaning; 0 (default): pure NVE
+    backend : "numba" (CPU kernels) or "cuda" (``run`` uploads the state to the GPU engine of
+              ``jamstress.cuda``, runs there and downloads it; setup and views stay on the CPU;
+              no viscous damping there)
     """
 
     def __init__(self, packing: Packing, model: HertzMindlin, dt: float, *, skin: float | None = None,
-                 threads: int | None = None, check_dt: bool = True, viscous_damping: float = 0.0):
+                 threads: int | None = None, check_dt: bool = True, viscous_damping: float = 0.0,
+                 backend: str = "numba"):
         if not isinstance(packing, Packing):
             raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
         if not packing.periodic:
             raise fail("packing.periodic", False, "the engine simulates periodic packings only")
         if not isinstance(model, HertzMindlin):
             raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
+        if backend not in BACKENDS:
+            raise fail("backend", backend, f"expected one of {BACKENDS}")
+        self.backend = backend
+        if backend == "cuda" and viscous_damping:
+            raise fail("viscous_damping", viscous_damping, "not implemented on the cuda backend")
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise fail("dt", dt, "the time step must be a positive number")
         r_min = float(packing.radii.min())
@@ -155,6 +165,10 @@ class Simulation:
                       self.forces, self.torques)
 
     def _run(self, n_steps: int, force_tol: float) -> int:
+        if self.backend == "cuda":
+            from .cuda.batch import run_simulation  # imports numba.cuda only when asked for
+
+            return run_simulation(self, n_steps, force_tol)
         m = self.model
         out = engine.run_steps(
             n_steps, force_tol, self.positions, self.velocities, self.omegas, self.forces, self.torques,
