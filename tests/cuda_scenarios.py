@@ -139,7 +139,30 @@ def protocol_small_chunks(engine):
     return protocol(engine, chunk_steps=3, log_capacity=2)
 
 
-SCENARIOS = {"forces": forces, "rebuilds": rebuilds, "growth": growth, "protocol": protocol, "protocol_small_chunks": protocol_small_chunks}
+def ensemble(engine):
+    """``run_ensembles(backend=...)``: one sample per protocol from dilute starts, files read back."""
+    import tempfile
+
+    from jamstress.ensemble import ensemble_spec, run_ensembles
+
+    settings = {k: v for k, v in PROTOCOL_SETTINGS[0].items() if k != "protocol"}
+    specs = [ensemble_spec(samples=1, master_seed=2, packing={"n": 16, "packing_fraction": 0.54},
+                           compress={**settings, "strain_step": 0.009, "protocol": p})
+             for p in ("frictional", "frictionless-until-jamming")]
+    with tempfile.TemporaryDirectory() as tmp:
+        manifest = run_ensembles(specs, tmp, workers=1, backend=engine)
+        out = {}
+        for spec in specs:
+            (path,) = manifest.files(spec.protocol)
+            q = js.Packing.load(path)
+            out.update({f"{spec.protocol}_positions": q.positions, f"{spec.protocol}_omegas": q.omegas,
+                        f"{spec.protocol}_spring": q.contacts.spring, f"{spec.protocol}_box": np.array(q.box)})
+        out["done"] = np.array([s["status"] == "done" for s in manifest.samples()])
+    return out
+
+
+SCENARIOS = {"forces": forces, "rebuilds": rebuilds, "growth": growth, "protocol": protocol,
+             "protocol_small_chunks": protocol_small_chunks, "ensemble": ensemble}
 
 
 def run_all(engine: str, path: Path) -> None:

@@ -142,8 +142,9 @@ class TestEngineParity:
 class TestCudaEqualsNumba:
     """The simulated GPU gives the numba engine's bits (except tree-summed log scalars) and ignores chunking."""
 
-    @pytest.mark.parametrize("scenario", ["forces", "rebuilds", "growth"])
+    @pytest.mark.parametrize("scenario", ["forces", "rebuilds", "growth", "ensemble"])
     def test_state_bitwise(self, simulated, on_numba, scenario):
+        """``ensemble``: ``run_ensembles(backend="cuda")`` (one GPU batch) writes the numba workers' files."""
         gpu, cpu = simulated[scenario], on_numba(scenario)
         for name in cpu:
             assert np.array_equal(gpu[name], cpu[name]), name

@@ -208,22 +208,26 @@ def ensemble(
     target_pressure: Optional[float] = typer.Option(None, help="target pressure [72, paper]"),
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance [1e-7, paper]"),
+    max_relax_steps: Optional[int] = typer.Option(None, help="cap on MD steps of one relaxation [2e6]"),
+    settle: bool = typer.Option(True, help="settle the overshoot onto the target pressure"),
     viscous_damping: Optional[float] = typer.Option(None, help="velocity damping rate γ [0: pure NVE, paper]"),
     workers: Optional[int] = typer.Option(None, help="samples run at once [all cores]"),
     scheduler: Optional[str] = typer.Option(None, help="Dask: 'local' (LocalCluster) or tcp://host:port"),
     checkpoint_every: float = typer.Option(300.0, help="seconds between checkpoints of each sample"),
+    backend: str = typer.Option("numba", help="numba (CPU workers) | cuda (all samples as one GPU batch)"),
     quiet: bool = typer.Option(False, help="no live progress display"),
 ):
     """Independent samples of one or more protocols, resumable (rerun the command to continue)."""
     from .ensemble import ensemble_spec, run_ensembles
 
     compress = {k: v for k, v in dict(target_pressure=target_pressure, strain_step=strain_step, force_tol=force_tol,
+                                      max_relax_steps=max_relax_steps, settle=settle,
                                       viscous_damping=viscous_damping).items() if v is not None}
     specs = [ensemble_spec(samples=samples, master_seed=master_seed, checkpoint_interval=checkpoint_every,
                            packing={"n": n, "packing_fraction": packing_fraction},
                            compress={"protocol": p, **compress}) for p in protocol]
     with EnsembleProgress(quiet) as progress:
-        manifest = run_ensembles(specs, out, workers=workers, scheduler=scheduler, progress=progress)
+        manifest = run_ensembles(specs, out, workers=workers, scheduler=scheduler, progress=progress, backend=backend)
     for spec in specs:
         rows = [s["summary"] for s in manifest.samples(spec.protocol, "done")]
         phi = sum(r["packing_fraction"] for r in rows) / len(rows)

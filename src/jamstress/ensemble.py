@@ -116,10 +116,8 @@ def run_sample(task: dict) -> dict:
 
 
 def _compress_sample(spec: EnsembleSpec, index: int, paths: dict) -> dict:
-    from .packing import Packing
     from .protocols import Compressor
 
-    seed = sample_seed(spec.master_seed, index)
     last = [0.0]
 
     def progress(row):
@@ -134,19 +132,46 @@ def _compress_sample(spec: EnsembleSpec, index: int, paths: dict) -> dict:
         runner = Compressor.resume(paths["checkpoint"], checkpoint_interval=spec.checkpoint_interval,
                                    progress=progress, threads=spec.threads)
     else:
-        pc = spec.packing
-        packing = Packing.random(n=pc.n, packing_fraction=pc.packing_fraction, seed=seed, radii=pc.radii,
-                                 fractions=pc.fractions)
-        settings = spec.compress.model_copy(update={"seed": seed})
+        packing, settings = _sample_start(spec, index)
         runner = Compressor(packing, spec.model.build(), settings, checkpoint=paths["checkpoint"],
                             checkpoint_interval=spec.checkpoint_interval, progress=progress, threads=spec.threads)
-    result = runner.run()
+    return _save_sample(runner.run(), spec, index, paths)
+
+
+def _sample_start(spec: EnsembleSpec, index: int):
+    """(dilute start, compress settings) of sample ``index``."""
+    from .packing import Packing
+
+    seed = sample_seed(spec.master_seed, index)
+    pc = spec.packing
+    packing = Packing.random(n=pc.n, packing_fraction=pc.packing_fraction, seed=seed, radii=pc.radii,
+                             fractions=pc.fractions)
+    return packing, spec.compress.model_copy(update={"seed": seed})
+
+
+def _save_sample(result, spec: EnsembleSpec, index: int, paths: dict) -> dict:
     result.packing = result.packing.replace(metadata={**result.packing.metadata, "ensemble": {
-        "protocol": spec.protocol, "index": index, "seed": seed, "master_seed": spec.master_seed}})
+        "protocol": spec.protocol, "index": index, "seed": sample_seed(spec.master_seed, index),
+        "master_seed": spec.master_seed}})
     result.save(paths["file"])
     paths["checkpoint"].unlink(missing_ok=True)
     paths["progress"].unlink(missing_ok=True)
     return result.summary
+
+
+def _run_on_gpu(todo: list, by_protocol: dict, outdir: Path, manifest: "Manifest") -> None:
+    """Every pending sample as one batch on the GPU (jamstress.cuda.compress_batch); no checkpoints there."""
+    from .cuda import compress_batch
+
+    specs = [by_protocol[e["protocol"]] for e in todo]
+    starts = [_sample_start(spec, e["index"]) for spec, e in zip(specs, todo)]
+    results = compress_batch([p for p, _ in starts], [spec.model.build() for spec in specs], [s for _, s in starts])
+    for entry, spec, result in zip(todo, specs, results):
+        paths = sample_paths(outdir, spec.protocol, entry["index"])
+        paths["file"].parent.mkdir(parents=True, exist_ok=True)
+        entry.update(status="done", summary=_save_sample(result, spec, entry["index"], paths))
+        entry["attempts"] += 1
+    manifest.save()
 
 
 # ---------------------------------------------------------------------------- the driver
@@ -297,13 +322,14 @@ class _DaskPool:
 
 
 def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = None, scheduler: str | None = None,
-                  retries: int = 2, progress: Callable[[dict], None] | None = None) -> Manifest:
+                  retries: int = 2, progress: Callable[[dict], None] | None = None, backend: str = "numba") -> Manifest:
     """Run (or resume) the ensembles ``specs`` into ``outdir``; returns the manifest.
 
     workers   : parallel samples (default: the machine's cores)
     scheduler : None (local process pool), "local" (Dask LocalCluster) or a Dask scheduler address
     retries   : attempts after a failure before a sample is marked "failed" (this run)
     progress  : called about once a second with {"done", "total", "failed", "running": [...], "eta_s"}
+    backend   : "numba" (CPU workers) or "cuda" (all pending samples as one GPU batch in this process)
     Raises JamstressError (one line) at the end if any sample failed.
     """
     outdir = Path(outdir)
@@ -325,6 +351,11 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     total = sum(s.samples for s in specs)
     if not todo:
         return manifest
+    if backend == "cuda":
+        _run_on_gpu(todo, by_protocol, outdir, manifest)
+        return manifest
+    if backend != "numba":
+        raise fail("backend", backend, "expected 'numba' or 'cuda'")
     pool = _DaskPool(scheduler, workers) if scheduler else _LocalPool(workers)
     running: dict = {}  # future -> sample entry
     queue = list(todo)
