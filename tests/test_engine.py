@@ -283,7 +283,7 @@ def test_viscous_damping_of_a_free_disk_follows_the_exponential_decay(threads):
     gamma, dt, steps = 2.0, 1e-3, 1000
     p = js.Packing(box=(20.0, 20.0), positions=[[5.0, 5.0], [15.0, 15.0]], radii=[0.35, 0.49],
                    velocities=[[0.3, -0.2], [0.0, 0.1]], omegas=[1.5, -0.7])
-    sim = js.Simulation(p, js.HertzMindlin(), dt, viscous_damping=gamma, threads=threads)
+    sim = js.Simulation(p, js.HertzMindlin(), dt, viscous_damping=gamma, threads=threads, check_dt=False)
     sim.run(steps)
     decay = np.exp(-gamma * steps * dt)
     assert np.allclose(sim.velocities, p.velocities * decay, rtol=1e-12, atol=0)
