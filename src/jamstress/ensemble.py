@@ -359,7 +359,6 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     pool = _DaskPool(scheduler, workers) if scheduler else _LocalPool(workers)
     running: dict = {}  # future -> sample entry
     queue = list(todo)
-    started: dict = {}
     durations = [s["summary"]["wall_time_s"] for s in manifest.samples(status="done") if "summary" in s]
     try:
         while queue or running:
@@ -370,7 +369,6 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
                 key = sample_key(entry["protocol"], entry["index"])
                 running[pool.submit(task, key)] = entry
                 entry["status"] = "running"
-                started[key] = time.time()
                 manifest.save()
             for future in pool.wait_any(list(running), timeout=1.0):
                 if future not in running:  # lost with a dead worker below
