@@ -29,7 +29,7 @@ PRESETS = {
     # (4 time units: a finite-rate compression of ≈ 7.5e-5 per unit time, because near jamming the
     # pure-NVE relaxations of the frictional gas take 10^6 steps and more), the final state is
     # relaxed to the tolerance (up to 2e6 steps), and jamming is read from the capped states.
-    # Measured: ≈ 2–6 min per sample on one core (N = 500, strain step 2e-4: 6 min under load).
+    # Measured on 2 cores: 60–74 s per sample, 7 min for the whole preset (17.7 min with other jobs running).
     "quick": {"n": 400, "samples": 6, "packing_fraction": 0.5,
               "protocols": ["frictional", "frictionless-until-jamming"],
               "compress": {"strain_step": 3e-4, "force_tol": 1e-6, "target_pressure": 72.0,
