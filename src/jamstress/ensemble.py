@@ -332,6 +332,9 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     backend   : "numba" (CPU workers) or "cuda" (all pending samples as one GPU batch in this process)
     Raises JamstressError (one line) at the end if any sample failed.
     """
+    from .simulation import check_backend
+
+    check_backend(backend)
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise fail("out", str(outdir), "exists and is not a directory")
@@ -354,8 +357,6 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     if backend == "cuda":
         _run_on_gpu(todo, by_protocol, outdir, manifest)
         return manifest
-    if backend != "numba":
-        raise fail("backend", backend, "expected 'numba' or 'cuda'")
     pool = _DaskPool(scheduler, workers) if scheduler else _LocalPool(workers)
     running: dict = {}  # future -> sample entry
     queue = list(todo)
@@ -374,7 +375,6 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
                 if future not in running:  # lost with a dead worker below
                     continue
                 entry = running.pop(future)
-                key = sample_key(entry["protocol"], entry["index"])
                 summary, error = pool.result(future)
                 entry["attempts"] += 1
                 if error is None:

@@ -207,18 +207,23 @@ def _errorbar(ax, x, y, err, label, **kw):
     ax.errorbar(x, y, yerr=e, fmt="o", ms=3.5, lw=1.0, capsize=2, label=label, **kw)
 
 
+def log_axes(ax, xlabel: str, ylabel: str, legend_size: float = 8):
+    """Log–log axes with their labels and a legend; returns the axes."""
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=legend_size)
+    return ax
+
+
 def plot_pressure_spectrum(spectrum, ax=None, *, guide: bool = True, label: str | None = None):
     """S_P(k) with error bars on log axes and a k⁻¹ guide line (ν = 1; the paper's frictional value)."""
     ax = _axes(ax)
     _errorbar(ax, spectrum.k, spectrum.S, spectrum.stderr, label or r"$S_P(k)$")
     if guide:
         _guide(ax, spectrum.k, spectrum.S, -1.0, r"$\propto k^{-1}$", color="0.4")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel(K_LABEL)
-    ax.set_ylabel(r"$S_P(k) = A\langle|P_k|^2\rangle$ (force$^2$)")
-    ax.legend(fontsize=8)
-    return ax
+    return log_axes(ax, K_LABEL, r"$S_P(k) = A\langle|P_k|^2\rangle$ (force$^2$)")
 
 
 def plot_torque_spectrum(spectrum, ax=None, *, guide: bool = True, label: str | None = None):
@@ -227,12 +232,7 @@ def plot_torque_spectrum(spectrum, ax=None, *, guide: bool = True, label: str | 
     _errorbar(ax, spectrum.k, spectrum.S, spectrum.stderr, label or r"$S_\tau(k)$", color="tab:orange")
     if guide:
         _guide(ax, spectrum.k, spectrum.S, 2.0, r"$\propto k^{2}$", anchor=0.2, color="0.4")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel(K_LABEL)
-    ax.set_ylabel(r"$S_\tau(k) = A\langle|T_k|^2\rangle$ (force$^2$)")
-    ax.legend(fontsize=8)
-    return ax
+    return log_axes(ax, K_LABEL, r"$S_\tau(k) = A\langle|T_k|^2\rangle$ (force$^2$)")
 
 
 def plot_pressure_variance(variance, ax=None, *, guides: bool = True, label: str | None = None):
@@ -242,12 +242,7 @@ def plot_pressure_variance(variance, ax=None, *, guides: bool = True, label: str
     if guides:
         _guide(ax, variance.R, variance.V, -1.0, r"$\propto R^{-1}$", factor=1.5, color="0.3")
         _guide(ax, variance.R, variance.V, -2.0, r"$\propto R^{-2}$", factor=1 / 1.5, color="0.6")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel(R_LABEL)
-    ax.set_ylabel(r"$V_P(R)$ (force$^2$/length$^2$)")
-    ax.legend(fontsize=8)
-    return ax
+    return log_axes(ax, R_LABEL, r"$V_P(R)$ (force$^2$/length$^2$)")
 
 
 def save_figure(ax_or_fig, stem, formats=("png", "pdf"), dpi: int = 150) -> list:

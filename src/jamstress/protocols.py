@@ -20,9 +20,10 @@ Jamming criterion (documented, tested): the first relaxed state whose contact pr
 ``jamming_pressure`` (default 1e-4); with ``jamming_requires_relaxed=False`` a state stopped at
 ``max_relax_steps`` counts too if it has a rigid backbone: fewer than half of its particles are
 rattlers (a hot gas near jamming has pressure from binary collisions, but no backbone). This is
-for short caps, where states near jamming never fully relax.
-An unjammed state relaxed to |F| < 1e-7 keeps a pressure of order the force tolerance (≲ 1e-6 here), while one strain step past jamming already gives
-P ≈ k_n √R (R·strain)^{3/2} ≈ 1e-3 for the default k_n = 2e5, so the threshold sits between.
+for short caps, where states near jamming never fully relax. An unjammed state relaxed to
+|F| < 1e-7 keeps a pressure of order the force tolerance (≲ 1e-6 here), while one strain step
+past jamming already gives P ≈ k_n √R (R·strain)^{3/2} ≈ 1e-3 for the default k_n = 2e5, so the
+threshold sits between.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from .errors import JamstressError, fail
 from .h5 import _write_packing, atomic_h5, open_jamstress, save_simulation
 from .model import HertzMindlin
 from .packing import Packing
-from .simulation import Simulation
+from .simulation import Simulation, check_backend
 
 PROTOCOLS = ("frictional", "frictionless-until-jamming", "agitated")
 LOG_FIELDS = ("cycle", "md_steps", "packing_fraction", "pressure", "z", "z_mechanical", "rattler_fraction",
@@ -357,14 +358,12 @@ def compress(packing: Packing, model: HertzMindlin, protocol: str = "frictional"
     if not isinstance(model, HertzMindlin):
         raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
     s = settings_from(protocol=protocol, **settings)
-    if backend == "cuda":
+    if check_backend(backend) == "cuda":
         if checkpoint is not None:
             raise fail("checkpoint", str(checkpoint), "checkpoints are written by the numba backend only")
         from .cuda import compress_batch  # imports numba.cuda only when asked for
 
         report = None if progress is None else (lambda system, row: progress(row))
         return compress_batch([packing], model, [s], progress=report)[0]
-    if backend != "numba":
-        raise fail("backend", backend, "expected 'numba' or 'cuda'")
     return Compressor(packing, model, s, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
                       progress=progress).run()

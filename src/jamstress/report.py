@@ -176,14 +176,10 @@ def write_figures(figdir: Path, analyses: dict, table: dict, first_packings: dic
               (plotting.R_LABEL, r"$V_P(R)/\langle P\rangle^2$", "(b) pressure variance"),
               (plotting.K_LABEL, r"$S_\tau(k)/\langle P\rangle^2$ (length$^2$)", "(c) torque-density spectrum"))
     for ax, (xl, yl, title) in zip(axes, labels):
-        ax.set_xscale("log")
-        ax.set_yscale("log")
+        plotting.log_axes(ax, xl, yl, legend_size=7)
         ax.xaxis.set_minor_formatter(NullFormatter())  # minor labels of short log ranges overlap
         ax.yaxis.set_minor_formatter(NullFormatter())
-        ax.set_xlabel(xl)
-        ax.set_ylabel(yl)
         ax.set_title(title, fontsize=9)
-        ax.legend(fontsize=7)
     fig.suptitle("Fig. 6: protocol comparison at the same pressure (normalised by ⟨P⟩²)", fontsize=10)
     save(fig, FIGURES[5])
     return pngs

@@ -14,6 +14,14 @@ from .packing import INERTIA_FACTOR, Contacts, Packing
 
 
 BACKENDS = ("numba", "cuda")
+
+
+def check_backend(backend: str) -> str:
+    """``backend`` if it is one of BACKENDS, else a one-line JamstressError."""
+    if backend not in BACKENDS:
+        raise fail("backend", backend, f"expected one of {', '.join(BACKENDS)}")
+    return backend
+
 PARALLEL_MIN_PARTICLES = 8000  # below this, threads cost more in synchronisation than they save (measured)
 
 
@@ -47,11 +55,7 @@ class Simulation:
             raise fail("packing.periodic", False, "the engine simulates periodic packings only")
         if not isinstance(model, HertzMindlin):
             raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
-        if backend not in BACKENDS:
-            raise fail("backend", backend, f"expected one of {BACKENDS}")
-        self.backend = backend
-        if backend == "cuda" and viscous_damping:
-            raise fail("viscous_damping", viscous_damping, "not implemented on the cuda backend")
+        self.backend = check_backend(backend)
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise fail("dt", dt, "the time step must be a positive number")
         r_min = float(packing.radii.min())
@@ -86,6 +90,8 @@ class Simulation:
         self._kick_coefficients(packing)
         if not (isinstance(viscous_damping, (int, float)) and math.isfinite(viscous_damping) and viscous_damping >= 0):
             raise fail("viscous_damping", viscous_damping, "must be a non-negative rate (1/time)")
+        if backend == "cuda" and viscous_damping:
+            raise fail("viscous_damping", viscous_damping, "not implemented on the cuda backend")
         self.viscous_damping = float(viscous_damping)
         self._keep = math.exp(-self.viscous_damping * self.dt)
         self.forces = np.zeros((packing.n, 2))
