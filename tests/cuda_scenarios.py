@@ -89,14 +89,16 @@ def growth(engine):
     return out
 
 
-# relaxed states at jamming (the protocols.py criterion needs one); no settling: 16 disks unjam when strain
-# is given back, and the CPU then restores the overshoot, which the device does not do
+# relaxed states at jamming (the protocols.py criterion needs one). System 0 settles onto the band in two
+# tries; system 1 cannot (16 disks unjam when strain is given back): after 20 tries the relaxed overshoot
+# is restored; system 2 is agitated (kicks every 2 cycles until it jams at cycle 4)
+PROTOCOL_BASE = dict(target_pressure=1.0, strain_step=0.004, force_tol=3e-2, max_relax_steps=100)
 PROTOCOL_SETTINGS = [
-    dict(protocol="frictional", target_pressure=1.0, strain_step=0.004, force_tol=3e-2, max_relax_steps=100,
-         settle=False),
-    dict(protocol="frictionless-until-jamming", target_pressure=1.0, strain_step=0.004, force_tol=3e-2,
-         max_relax_steps=100, settle=False),
+    dict(PROTOCOL_BASE, protocol="frictionless-until-jamming", pressure_tolerance=0.2),
+    dict(PROTOCOL_BASE, protocol="frictional", pressure_tolerance=0.05),
+    dict(PROTOCOL_BASE, protocol="agitated", agitation_amplitude=0.01, agitation_every=2, seed=5, settle=False),
 ]
+PROTOCOL_STARTS = [(4, 1.01), (9, 1.01), (2, 1.02)]
 
 
 @functools.lru_cache(maxsize=None)
@@ -109,15 +111,16 @@ def protocol_start(seed, expand):
     return js.Packing(box=(q.box[0] * expand, q.box[1] * expand), positions=q.positions * expand, radii=q.radii)
 
 
-def protocol(engine, chunk_steps=1000, log_capacity=256):
-    """Two systems, two protocols and targets, compress → relax → (jam, friction on) → target → settle → done."""
-    packings = [protocol_start(1, 1.01), protocol_start(6, 1.005)]
+def protocol(engine, chunk_steps=1000, log_capacity=256, kick_capacity=16):
+    """Three systems, three protocols: compress → relax → (jam, friction on / kicks off) → target → settle
+    (on the band, or failed and the overshoot restored) → done."""
+    packings = [protocol_start(*start) for start in PROTOCOL_STARTS]
     model = js.HertzMindlin()
     if engine == "cuda":
         from jamstress.cuda import compress_batch
 
         results = compress_batch(packings, model, PROTOCOL_SETTINGS, chunk_steps=chunk_steps,
-                                 log_capacity=log_capacity)
+                                 log_capacity=log_capacity, kick_capacity=kick_capacity)
     else:
         results = [js.compress(p, model, **s) for p, s in zip(packings, PROTOCOL_SETTINGS)]
     out = {}
@@ -130,13 +133,15 @@ def protocol(engine, chunk_steps=1000, log_capacity=256):
                     f"s{k}_box": np.array(q.box),
                     f"s{k}_cycles": np.array(r.summary["cycles"]),
                     f"s{k}_settle_iterations": np.array(r.summary["settle_iterations"]),
+                    f"s{k}_on_target": np.array(r.summary["on_target"]),
                     f"s{k}_jamming_cycle": np.array(r.summary["jamming"].get("cycle", -1))})
     return out
 
 
 def protocol_small_chunks(engine):
-    """The protocol scenario relaunched every 3 steps and every 2 log rows (cuda only): must not change anything."""
-    return protocol(engine, chunk_steps=3, log_capacity=2)
+    """The protocol scenario relaunched every 3 steps, every 2 log rows and every kick (cuda only): must not
+    change anything."""
+    return protocol(engine, chunk_steps=3, log_capacity=2, kick_capacity=1)
 
 
 def ensemble(engine):
@@ -145,9 +150,8 @@ def ensemble(engine):
 
     from jamstress.ensemble import ensemble_spec, run_ensembles
 
-    settings = {k: v for k, v in PROTOCOL_SETTINGS[0].items() if k != "protocol"}
     specs = [ensemble_spec(samples=1, master_seed=2, packing={"n": 16, "packing_fraction": 0.54},
-                           compress={**settings, "strain_step": 0.009, "protocol": p})
+                           compress={**PROTOCOL_BASE, "strain_step": 0.009, "settle": False, "protocol": p})
              for p in ("frictional", "frictionless-until-jamming")]
     with tempfile.TemporaryDirectory() as tmp:
         manifest = run_ensembles(specs, tmp, workers=1, backend=engine)

@@ -125,7 +125,7 @@ class TestEngineParity:
         assert set(zip(i.tolist(), j.tolist())) <= listed
 
     def test_protocol_reaches_target_like_protocols_py(self, engine_run):
-        """Two systems, frictional and frictionless-until-jamming: cycles, jamming on a relaxed state, target."""
+        """Three systems, three protocols: cycles, jamming on a relaxed state, the target pressure."""
         r = engine_run("protocol")
         for k, s in enumerate(scenarios.PROTOCOL_SETTINGS):
             jammed = r[f"s{k}_log_jammed"].astype(bool)
@@ -133,10 +133,37 @@ class TestEngineParity:
             pressure = r[f"s{k}_log_pressure"]
             assert pressure[np.argmax(jammed)] > 1e-4  # the jamming criterion of protocols.py
             assert np.all(pressure[~jammed] <= 1e-4)
-            assert int(r[f"s{k}_settle_iterations"]) == 0 and pressure[-1] >= s["target_pressure"]
             assert np.all(np.diff(r[f"s{k}_log_cycle"]) >= 0)
             assert np.all(r[f"s{k}_log_md_steps"] <= s["max_relax_steps"] + 1)
             assert np.all(r[f"s{k}_log_max_force"][r[f"s{k}_log_converged"]] < s["force_tol"])
+        s0 = scenarios.PROTOCOL_SETTINGS[0]
+        assert int(r["s0_settle_iterations"]) >= 1 and bool(r["s0_on_target"])
+        assert abs(r["s0_log_pressure"][-1] - s0["target_pressure"]) <= s0["pressure_tolerance"] * s0["target_pressure"]
+
+    def test_failed_settling_keeps_the_relaxed_overshoot(self, engine_run):
+        """System 1 misses the band in 20 tries: its final state is the relaxed overshoot, bit for bit the
+        end of the same run without settling, logged once more with 0 MD steps."""
+        r = engine_run("protocol")
+        assert int(r["s1_settle_iterations"]) == 20 and not bool(r["s1_on_target"])
+        plain = js.compress(scenarios.protocol_start(*scenarios.PROTOCOL_STARTS[1]), js.HertzMindlin(),
+                            **{**scenarios.PROTOCOL_SETTINGS[1], "settle": False})
+        assert np.array_equal(r["s1_positions"], plain.packing.positions)
+        assert np.array_equal(r["s1_velocities"], plain.packing.velocities)
+        assert np.array_equal(r["s1_spring"], plain.packing.contacts.spring)
+        assert np.array_equal(r["s1_box"], np.array(plain.packing.box))
+        assert r["s1_log_md_steps"][-1] == 0 and len(r["s1_log_md_steps"]) == len(plain.log["md_steps"]) + 21
+        overshoot = len(plain.log["md_steps"]) - 1
+        assert r["s1_log_pressure"][-1] == r["s1_log_pressure"][overshoot] >= 1.0
+
+    def test_agitation_kicks_until_jamming(self, engine_run):
+        """System 2 (agitated): the kicks make it differ from plain frictional compression from cycle 0
+        on; it stops at the target without settling."""
+        r = engine_run("protocol")
+        plain = js.compress(scenarios.protocol_start(*scenarios.PROTOCOL_STARTS[2]), js.HertzMindlin(),
+                            **{**scenarios.PROTOCOL_SETTINGS[2], "protocol": "frictional"})
+        assert r["s2_log_kinetic_energy"][0] != plain.log["kinetic_energy"][0]
+        assert int(r["s2_jamming_cycle"]) == 4 and int(r["s2_settle_iterations"]) == 0
+        assert r["s2_log_pressure"][-1] >= 1.0 > r["s2_log_pressure"][-2]
 
 
 class TestCudaEqualsNumba:

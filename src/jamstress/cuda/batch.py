@@ -26,8 +26,10 @@ from ..simulation import Simulation
 from . import kernels as K
 
 PROTOCOL_CODE = {"frictional": K.PROTOCOL_FRICTIONAL,
-                 "frictionless-until-jamming": K.PROTOCOL_FRICTIONLESS_UNTIL_JAMMING}
+                 "frictionless-until-jamming": K.PROTOCOL_FRICTIONLESS_UNTIL_JAMMING,
+                 "agitated": K.PROTOCOL_AGITATED}
 DEFAULT_CHUNK_STEPS = 2000
+DEFAULT_KICK_CAPACITY = 16  # agitation kicks drawn ahead per system (one host round trip per 16 kicks)
 DEFAULT_MARGIN = 4  # extra neighbor slots / cell slots on top of the measured need
 
 
@@ -76,10 +78,12 @@ class DeviceBatch:
                     grown on overflow to the need + ``growth_margin``
     cell_capacity : particles per cell to start with (default: the current need + margin)
     log_capacity  : protocol log rows per system between two host reads
+    kick_capacity : agitation kicks per system drawn ahead on the host (protocol "agitated")
     """
 
     def __init__(self, simulations, *, slot_capacity: int | None = None, cell_capacity: int | None = None,
-                 growth_margin: int = DEFAULT_MARGIN, log_capacity: int = 256):
+                 growth_margin: int = DEFAULT_MARGIN, log_capacity: int = 256,
+                 kick_capacity: int = DEFAULT_KICK_CAPACITY):
         sims = list(simulations)
         if not sims:
             raise fail("simulations", "empty list", "a batch needs at least one system")
@@ -93,7 +97,11 @@ class DeviceBatch:
             raise fail("growth_margin", growth_margin, "must be a non-negative integer")
         if not (isinstance(log_capacity, int) and log_capacity >= 2):
             raise fail("log_capacity", log_capacity, "must be an integer >= 2")
+        if not (isinstance(kick_capacity, int) and kick_capacity >= 1):
+            raise fail("kick_capacity", kick_capacity, "must be a positive integer")
         self.sims = sims
+        self.kick_capacity = kick_capacity
+        self._kick_rngs = {}  # system -> numpy Generator of its agitation kicks (protocol "agitated")
         self.growth_margin = growth_margin
         self.regrowths = 0
         self.logs = [[] for _ in sims]
@@ -159,6 +167,16 @@ class DeviceBatch:
         self.d["status"] = cuda.to_device(np.zeros(K.N_STATUS, np.int64))
         self.d["sys_int"] = cuda.to_device(sys_int)
         self.d["sys_real"] = cuda.to_device(sys_real)
+        self._allocate_protocol_arrays(agitated=False, settling=False)
+
+    def _allocate_protocol_arrays(self, agitated: bool, settling: bool) -> None:
+        """The agitation kick ring and the overshoot snapshot, full size only when some system needs them."""
+        npad, slots = self.d["nbr"].shape
+        self.d["kick_noise"] = cuda.to_device(np.zeros((npad, self.kick_capacity, 2) if agitated else (1, 1, 2)))
+        shape = (npad, slots) if settling else (1, 1)
+        self.d["snap_particle"] = cuda.device_array((shape[0], K.N_SNAP))
+        self.d["snap_nbr"] = cuda.device_array(shape, np.int32)
+        self.d["snap_pair"] = cuda.device_array(shape + (4,))
 
     @staticmethod
     def _set_model(sys_real, b, model: HertzMindlin, dt: float):
@@ -178,15 +196,17 @@ class DeviceBatch:
         names = ("status", "sys_int", "sys_real", "system", "pos", "vel", "omega", "force", "torque", "radius",
                  "mass", "inertia", "kick_v", "kick_w", "pos_build", "nbr", "nbr_count", "spring", "pair_force",
                  "new_nbr", "new_spring", "touching", "cell_count", "cell_members", "cell_system", "part",
-                 "partial", "log")
+                 "partial", "log", "kick_noise", "snap_particle", "snap_nbr", "snap_pair")
         return [self.d[name] for name in names]
 
     def _grow(self, need_slots: int, need_cell: int) -> None:
         """Reallocate neighbor slots (keeping the rows) and/or cell slots after an overflow flagged on the device."""
         if need_slots > self.slot_capacity:
             slots = need_slots + self.growth_margin
-            for name, dtype in (("nbr", np.int32), ("spring", np.float64), ("pair_force", np.float64),
-                                ("touching", np.int8)):
+            grown = [("nbr", np.int32), ("spring", np.float64), ("pair_force", np.float64), ("touching", np.int8)]
+            if self.d["snap_nbr"].shape[0] > 1:  # the overshoot snapshot of settling systems grows with them
+                grown += [("snap_nbr", np.int32), ("snap_pair", np.float64)]
+            for name, dtype in grown:
                 old = self.d[name].copy_to_host()
                 new = np.zeros((old.shape[0], slots) + old.shape[2:], dtype)
                 new[:, :old.shape[1]] = old
@@ -218,11 +238,29 @@ class DeviceBatch:
                 self._grow(int(status[K.S_NEED_SLOTS]), int(status[K.S_NEED_CELL]))
                 args = self._kernel_args()
                 resume = 1
-            if status[K.S_OVERFLOW] or status[K.S_LOG_FULL]:
-                status[[K.S_OVERFLOW, K.S_NEED_SLOTS, K.S_NEED_CELL, K.S_LOG_FULL]] = 0
+            if status[K.S_NEED_KICKS]:
+                sys_int = self.d["sys_int"].copy_to_host()
+                self._draw_kicks(sys_int)
+                self.d["sys_int"].copy_to_device(sys_int)
+            if status[K.S_OVERFLOW] or status[K.S_LOG_FULL] or status[K.S_NEED_KICKS]:
+                status[[K.S_OVERFLOW, K.S_NEED_SLOTS, K.S_NEED_CELL, K.S_LOG_FULL, K.S_NEED_KICKS]] = 0
                 self.d["status"].copy_to_device(status)
             elif status[K.S_ACTIVE] == 0 or (max_seconds is not None and time.perf_counter() - t0 >= max_seconds):
                 return
+
+    def _draw_kicks(self, sys_int) -> None:
+        """Refill the kick ring of every agitated system that has used all its kicks: the next
+        ``kick_capacity`` kicks, each ``rng.standard_normal((n, 2))`` as protocols.Compressor draws them."""
+        for b, rng in self._kick_rngs.items():
+            first, ready = int(sys_int[b, K.I_KICKS]), int(sys_int[b, K.I_KICKS_READY])
+            if first < ready:
+                continue
+            f, n = int(self.first[b]), int(self.counts[b])
+            ring = np.zeros((n, self.kick_capacity, 2))
+            for k in range(first, first + self.kick_capacity):
+                ring[:, k % self.kick_capacity] = rng.standard_normal((n, 2))
+            self.d["kick_noise"][f:f + n].copy_to_device(ring)
+            sys_int[b, K.I_KICKS_READY] = first + self.kick_capacity
 
     def _drain_logs(self, progress) -> None:
         sys_int = self.d["sys_int"].copy_to_host()
@@ -259,7 +297,8 @@ class DeviceBatch:
         sys_int = self.d["sys_int"].copy_to_host()
         sys_real = self.d["sys_real"].copy_to_host()
         for b in range(len(self.sims)):
-            sys_int[b, [K.I_STEPS, K.I_CYCLE, K.I_JAMMED, K.I_SETTLE_MODE, K.I_SETTLE_ITER, K.I_FAIL]] = 0
+            sys_int[b, [K.I_STEPS, K.I_CYCLE, K.I_JAMMED, K.I_SETTLE_MODE, K.I_SETTLE_ITER, K.I_FAIL, K.I_KICK_DUE,
+                        K.I_KICKS, K.I_KICKS_READY]] = 0
             setup(b, sys_int, sys_real)
         self.d["sys_int"].copy_to_device(sys_int)
         self.d["sys_real"].copy_to_device(sys_real)
@@ -290,9 +329,9 @@ class DeviceBatch:
         """The protocol of protocols.Compressor for every system (its own settings and target model) until done
         (or until ``max_seconds``, for timing). Per-cycle logs land in ``self.logs``; ``progress(system, row)``
         is called for each row."""
-        for k, s in enumerate(settings):
-            if s.protocol not in PROTOCOL_CODE:
-                raise fail(f"settings[{k}].protocol", s.protocol, f"the cuda backend runs {tuple(PROTOCOL_CODE)}")
+        self._allocate_protocol_arrays(agitated=any(s.protocol == "agitated" for s in settings),
+                                       settling=any(s.settle for s in settings))
+        self._kick_rngs = {b: np.random.default_rng(s.seed) for b, s in enumerate(settings) if s.protocol == "agitated"}
 
         def setup(b, sys_int, sys_real):
             s, model = settings[b], models[b]
@@ -304,8 +343,14 @@ class DeviceBatch:
             sys_real[b, [K.R_FORCE_TOL, K.R_TARGET_P, K.R_STRAIN_STEP, K.R_JAM_P, K.R_P_TOL, K.R_MU_TARGET,
                          K.R_FACTOR, K.R_PREV_P]] = (s.force_tol, s.target_pressure, s.strain_step, s.jamming_pressure,
                                                      s.pressure_tolerance, model.mu, 1.0 - s.strain_step, np.nan)
+            sys_int[b, K.I_KICK_EVERY] = s.agitation_every
+            sys_int[b, K.I_KICK_DUE] = int(s.protocol == "agitated")  # cycle 0 starts with a kick
+            sys_real[b, K.R_KICK_AMP] = s.agitation_amplitude
 
         self._start_phase(setup)
+        sys_int = self.d["sys_int"].copy_to_host()
+        self._draw_kicks(sys_int)
+        self.d["sys_int"].copy_to_device(sys_int)
         self._advance(chunk_steps, progress, max_seconds)
 
     def failures(self) -> list[tuple[int, int]]:
@@ -365,9 +410,7 @@ def run_simulation(sim: Simulation, n_steps: int, force_tol: float) -> int:
 
 FAIL_TEXT = {K.FAIL_BOX: "the strain step makes the box smaller than two interaction ranges of the neighbor list",
              K.FAIL_MAX_CYCLES: "max_cycles reached before the target pressure; raise max_cycles or check the model",
-             K.FAIL_SETTLE: "the first cycle already passed the target pressure; start from a looser packing",
-             K.FAIL_SETTLE_TRIES: "20 settling tries missed the pressure band (the numba backend keeps the "
-                                  "relaxed overshoot instead); use the numba backend for this system"}
+             K.FAIL_SETTLE: "the first cycle already passed the target pressure; start from a looser packing"}
 
 
 def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None,
@@ -376,10 +419,9 @@ def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT
 
     packings      : list of periodic Packing
     model         : one HertzMindlin for all, or a list (one per packing): the target model
-    settings_list : list of CompressSettings or dicts of compress settings (protocol "frictional" or
-                    "frictionless-until-jamming"), one per packing
+    settings_list : list of CompressSettings or dicts of compress settings, one per packing
     progress      : optional ``progress(system, row)`` with each per-cycle log row
-    batch_options : DeviceBatch's slot_capacity, cell_capacity, growth_margin, log_capacity
+    batch_options : DeviceBatch's slot_capacity, cell_capacity, growth_margin, log_capacity, kick_capacity
     Returns one CompressionResult per packing (same log fields and summary as the CPU engine).
     """
     packings = list(packings)
@@ -405,9 +447,7 @@ def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT
         for key, used in unsupported.items():
             if used:
                 raise fail(f"settings_list[{k}].{key}", getattr(s, key), "not implemented on the cuda backend")
-    for k, (p, m, s) in enumerate(zip(packings, models, settings)):
-        if s.protocol not in PROTOCOL_CODE:
-            raise fail(f"settings_list[{k}].protocol", s.protocol, f"the cuda backend runs {tuple(PROTOCOL_CODE)}")
+    for p, m, s in zip(packings, models, settings):
         start = m.with_mu(0.0) if s.protocol == "frictionless-until-jamming" else m
         sims.append(Simulation(p, start, s.dt, skin=s.skin))
     batch = DeviceBatch(sims, **batch_options)

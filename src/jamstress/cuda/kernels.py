@@ -17,8 +17,10 @@ carried over by merging old and new sorted rows); pair forces; second half kick 
 per-system control (step count, convergence, the protocol's strain step); after a relaxation the
 contact statistics (virial, contacts, sliding contacts, rattlers by iterative removal, kinetic
 energy, max |F|, max |τ|: block-tree reductions of fixed shape, independent of the grid size) and
-the protocol decision (jamming, friction switch, target pressure, settle). The host launches
-chunks of steps and reads the small ``status`` array.
+the protocol decision (jamming, friction switch, agitation kicks, target pressure, settle; a
+snapshot of the overshoot, restored when settling fails). The host launches chunks of steps,
+reads the small ``status`` array, and draws the agitation kicks (numpy's generator, the CPU
+engine's numbers) a ring of ``kick_noise.shape[1]`` kicks ahead.
 """
 
 import math
@@ -48,24 +50,34 @@ PH_FAILED = 4
 FAIL_BOX = 1          # the strain step would make the box smaller than two interaction ranges
 FAIL_MAX_CYCLES = 2   # max_cycles reached before the target pressure
 FAIL_SETTLE = 3       # the target pressure was reached in the first cycle (no secant possible)
-FAIL_SETTLE_TRIES = 4  # 20 settling tries missed the pressure band (the CPU keeps the overshoot instead)
 
 PROTOCOL_FRICTIONAL = 0
 PROTOCOL_FRICTIONLESS_UNTIL_JAMMING = 1
+PROTOCOL_AGITATED = 2
 SETTLE_MAX_ITERATIONS = 20  # as protocols.Compressor._settle
+
+# sys_int[b, I_SETTLE_MODE]
+MODE_COMPRESS = 0  # compression cycles
+MODE_SETTLE = 1    # settling tries
+MODE_RESTORED = 2  # the tries failed; the relaxed overshoot was restored and is measured once more
 
 # sys_int columns (int64)
 (I_PHASE, I_STEPPING, I_STEPS, I_TARGET, I_CYCLE, I_MAX_CYCLES, I_JAMMED, I_SETTLE_MODE, I_SETTLE_ITER,
  I_SETTLE_ENABLED, I_PROTOCOL, I_LEVER, I_NEED_REBUILD, I_MEASURE, I_DEFORM, I_RESET, I_CONVERGED,
  I_VIOLATION, I_REBUILDS, I_MD_STEPS, I_FAIL, I_NCX, I_NCY, I_CELL_ALLOC_X, I_CELL_ALLOC_Y,
- I_CELL_OFFSET, I_FIRST, I_COUNT, I_LOG_COUNT) = range(29)
-N_INT = 29
+ I_CELL_OFFSET, I_FIRST, I_COUNT, I_LOG_COUNT, I_KICK_DUE, I_KICKS, I_KICKS_READY, I_KICK_EVERY, I_SNAPSHOT,
+ I_RESTORE, I_SNAP_CONVERGED) = range(36)
+N_INT = 36
 
 # sys_real columns (float64)
 (R_BOX_X, R_BOX_Y, R_BUILD_X, R_BUILD_Y, R_SKIN, R_RMAX, R_DT, R_KN, R_KT, R_GAMMA_N, R_GAMMA_T, R_MU,
  R_MU_TARGET, R_FORCE_TOL, R_TARGET_P, R_STRAIN_STEP, R_JAM_P, R_P_TOL, R_FACTOR, R_DEFORM, R_STRAIN,
- R_E1, R_P1, R_E0, R_P0, R_PREV_P) = range(26)
-N_REAL = 26
+ R_E1, R_P1, R_E0, R_P0, R_PREV_P, R_KICK_AMP, R_SNAP_BOX_X, R_SNAP_BOX_Y, R_SNAP_BUILD_X, R_SNAP_BUILD_Y) = range(31)
+N_REAL = 31
+
+# columns of the per-particle snapshot ``snap_particle`` (the relaxed overshoot before settling)
+SN_POS, SN_VEL, SN_OMEGA, SN_FORCE, SN_TORQUE, SN_BUILD, SN_COUNT = 0, 2, 4, 5, 7, 8, 10
+N_SNAP = 11
 
 # per-particle statistics columns of ``part`` / ``partial``: sums, except the two maxima
 Q_VIRIAL, Q_KE, Q_CONTACTS, Q_SLIDING, Q_ALIVE, Q_LINKS, Q_F2, Q_T = range(8)
@@ -79,7 +91,7 @@ N_LOG = 14
 
 # status entries (int64)
 (S_ACTIVE, S_ANY_REBUILD, S_ANY_DEFORM, S_ANY_MEASURE, S_ANY_RESET, S_OVERFLOW, S_NEED_SLOTS, S_NEED_CELL,
- S_LOG_FULL, S_PEEL) = range(10)
+ S_LOG_FULL, S_NEED_KICKS, S_ANY_SNAPSHOT, S_ANY_RESTORE, S_PEEL) = range(13)
 N_STATUS = S_PEEL + 3  # three rotating "a rattler was removed" flags
 
 
@@ -98,26 +110,34 @@ def _finish(status, sys_int, b, phase, fail_code):
 
 # ---------------------------------------------------------------------------------------- step phases
 @cuda.jit(device=True)
-def _kick_drift(status, sys_int, sys_real, system, pos, vel, omega, force, torque, kick_v, kick_w, pos_build):
-    """First half kick, drift, and the skin test (neighbors.rebuild_threshold) → I_NEED_REBUILD."""
+def _kick_drift(status, sys_int, sys_real, system, pos, vel, omega, force, torque, kick_v, kick_w, pos_build,
+                kick_noise):
+    """Agitation kick (protocol "agitated", velocities += amplitude · the host's normal numbers), first
+    half kick, drift, and the skin test (neighbors.rebuild_threshold) → I_NEED_REBUILD."""
     tid = cuda.grid(1)
     tx = cuda.threadIdx.x
     if tid == 0:
         status[S_ANY_DEFORM] = 0
         status[S_ANY_MEASURE] = 0
-        status[S_ANY_RESET] = 0
     for b in range(tid, sys_int.shape[0], cuda.gridsize(1)):
         sys_int[b, I_STEPPING] = 1 if _is_running(sys_int, b) else 0
         sys_int[b, I_VIOLATION] = 0
         sys_int[b, I_DEFORM] = 0
         sys_int[b, I_MEASURE] = 0
         sys_int[b, I_RESET] = 0
+        sys_int[b, I_SNAPSHOT] = 0
+        sys_int[b, I_RESTORE] = 0
     for base in range(cuda.blockIdx.x * BLOCK, system.shape[0], cuda.gridDim.x * BLOCK):
         p = base + tx
         b = system[p]
         needs = 0
         if b >= 0 and _is_running(sys_int, b):
             dt = sys_real[b, R_DT]
+            if sys_int[b, I_KICK_DUE]:
+                slot = sys_int[b, I_KICKS] % kick_noise.shape[1]
+                amplitude = sys_real[b, R_KICK_AMP]
+                vel[p, 0] += amplitude * kick_noise[p, slot, 0]
+                vel[p, 1] += amplitude * kick_noise[p, slot, 1]
             vel[p, 0] += kick_v[p] * force[p, 0]
             vel[p, 1] += kick_v[p] * force[p, 1]
             pos[p, 0] += dt * vel[p, 0]
@@ -325,6 +345,9 @@ def _control_after_step(status, sys_int, sys_real):
             if converged or sys_int[b, I_STEPS] >= sys_int[b, I_TARGET]:
                 _finish(status, sys_int, b, PH_DONE, 0)
         elif phase == PH_CYCLE_STEP:
+            if sys_int[b, I_KICK_DUE]:
+                sys_int[b, I_KICKS] += 1
+                sys_int[b, I_KICK_DUE] = 0
             factor = sys_real[b, R_FACTOR]
             new_x = sys_real[b, R_BOX_X] * factor
             new_y = sys_real[b, R_BOX_Y] * factor
@@ -354,6 +377,9 @@ def _deform_and_measure(status, sys_int, sys_real, system, pos, vel, omega, forc
     (the terms of engine.contact_statistics, pairs j > p in ascending j)."""
     tid = cuda.grid(1)
     if tid == 0:
+        status[S_ANY_RESET] = 0
+        status[S_ANY_SNAPSHOT] = 0
+        status[S_ANY_RESTORE] = 0
         status[S_PEEL] = 0
         status[S_PEEL + 1] = 0
         status[S_PEEL + 2] = 0
@@ -472,14 +498,16 @@ def _settle_next(status, sys_int, sys_real, b):
             target_strain = secant
     sys_real[b, R_FACTOR] = math.exp(-(target_strain - sys_real[b, R_STRAIN]))
     sys_real[b, R_STRAIN] = target_strain
-    sys_int[b, I_SETTLE_MODE] = 1
+    sys_int[b, I_SETTLE_MODE] = MODE_SETTLE
     sys_int[b, I_PHASE] = PH_CYCLE_STEP
 
 
 @cuda.jit(device=True)
 def _decide(status, sys_int, sys_real, log, b, virial, pressure):
-    """End of a relaxation: log row, jamming and friction switch, next cycle / settle / done (protocols.py)."""
-    if sys_int[b, I_SETTLE_MODE] == 0:
+    """End of a relaxation: log row, jamming and friction switch, next cycle (with its agitation kick) /
+    settle (snapshot of the overshoot first) / restore the overshoot after failed settling / done (protocols.py)."""
+    mode = sys_int[b, I_SETTLE_MODE]
+    if mode == MODE_COMPRESS:
         sys_int[b, I_CYCLE] += 1
         if not sys_int[b, I_JAMMED] and sys_int[b, I_CONVERGED] and pressure > sys_real[b, R_JAM_P]:
             sys_int[b, I_JAMMED] = 1
@@ -489,24 +517,33 @@ def _decide(status, sys_int, sys_real, log, b, virial, pressure):
                 status[S_ANY_RESET] = 1
     row = sys_int[b, I_LOG_COUNT]
     log[b, row, L_CYCLE] = sys_int[b, I_CYCLE]
-    log[b, row, L_MD_STEPS] = 1 + sys_int[b, I_STEPS]
+    log[b, row, L_MD_STEPS] = 0 if mode == MODE_RESTORED else 1 + sys_int[b, I_STEPS]
     log[b, row, L_BOX_X] = sys_real[b, R_BOX_X]
     log[b, row, L_BOX_Y] = sys_real[b, R_BOX_Y]
     log[b, row, L_VIRIAL] = virial
     log[b, row, L_CONVERGED] = sys_int[b, I_CONVERGED]
     log[b, row, L_JAMMED] = sys_int[b, I_JAMMED]
     sys_int[b, I_LOG_COUNT] = row + 1
-    if row + 1 == log.shape[1]:
+    if row + 3 > log.shape[1]:  # a step writes up to two rows (a restored overshoot is measured again)
         status[S_LOG_FULL] = 1
     target = sys_real[b, R_TARGET_P]
     close = abs(pressure - target) <= sys_real[b, R_P_TOL] * target
-    if sys_int[b, I_SETTLE_MODE]:
+    if mode == MODE_RESTORED:
+        _finish(status, sys_int, b, PH_DONE, 0)
+    elif mode == MODE_SETTLE:
         sys_int[b, I_SETTLE_ITER] += 1
         if close:
             _finish(status, sys_int, b, PH_DONE, 0)
         elif sys_int[b, I_SETTLE_ITER] >= SETTLE_MAX_ITERATIONS:
-            # the CPU restores the relaxed overshoot here; the device keeps no copy of it
-            _finish(status, sys_int, b, PH_FAILED, FAIL_SETTLE_TRIES)
+            # small packings can unjam when strain is given back: keep the relaxed overshoot (as the CPU)
+            sys_real[b, R_BOX_X] = sys_real[b, R_SNAP_BOX_X]
+            sys_real[b, R_BOX_Y] = sys_real[b, R_SNAP_BOX_Y]
+            sys_real[b, R_BUILD_X] = sys_real[b, R_SNAP_BUILD_X]
+            sys_real[b, R_BUILD_Y] = sys_real[b, R_SNAP_BUILD_Y]
+            sys_int[b, I_CONVERGED] = sys_int[b, I_SNAP_CONVERGED]
+            sys_int[b, I_SETTLE_MODE] = MODE_RESTORED
+            sys_int[b, I_RESTORE] = 1
+            status[S_ANY_RESTORE] = 1
         else:
             if pressure > target:
                 sys_real[b, R_E1] = sys_real[b, R_STRAIN]
@@ -521,6 +558,13 @@ def _decide(status, sys_int, sys_real, log, b, virial, pressure):
         elif sys_int[b, I_CYCLE] < 2:
             _finish(status, sys_int, b, PH_FAILED, FAIL_SETTLE)
         else:
+            sys_real[b, R_SNAP_BOX_X] = sys_real[b, R_BOX_X]
+            sys_real[b, R_SNAP_BOX_Y] = sys_real[b, R_BOX_Y]
+            sys_real[b, R_SNAP_BUILD_X] = sys_real[b, R_BUILD_X]
+            sys_real[b, R_SNAP_BUILD_Y] = sys_real[b, R_BUILD_Y]
+            sys_int[b, I_SNAP_CONVERGED] = sys_int[b, I_CONVERGED]
+            sys_int[b, I_SNAPSHOT] = 1
+            status[S_ANY_SNAPSHOT] = 1
             sys_real[b, R_E1] = 0.0
             sys_real[b, R_P1] = pressure
             sys_real[b, R_E0] = -sys_real[b, R_STRAIN_STEP]
@@ -532,6 +576,11 @@ def _decide(status, sys_int, sys_real, log, b, virial, pressure):
     else:
         sys_real[b, R_FACTOR] = 1.0 - sys_real[b, R_STRAIN_STEP]
         sys_int[b, I_PHASE] = PH_CYCLE_STEP
+        if (sys_int[b, I_PROTOCOL] == PROTOCOL_AGITATED and not sys_int[b, I_JAMMED]
+                and sys_int[b, I_CYCLE] % sys_int[b, I_KICK_EVERY] == 0):
+            sys_int[b, I_KICK_DUE] = 1
+            if sys_int[b, I_KICKS] >= sys_int[b, I_KICKS_READY]:
+                status[S_NEED_KICKS] = 1  # the host draws the next kicks before the next step
     sys_real[b, R_PREV_P] = pressure
 
 
@@ -580,25 +629,76 @@ def _reset_springs(sys_int, system, nbr_count, spring):
                 spring[p, s, 1] = 0.0
 
 
+@cuda.jit(device=True)
+def _snapshot_or_restore(sys_int, system, pos, vel, omega, force, torque, pos_build, nbr, nbr_count, spring,
+                         pair_force, snap_particle, snap_nbr, snap_pair):
+    """Settling starts: copy the relaxed overshoot (Simulation._engine_state); settling failed: copy it back."""
+    for p in range(cuda.grid(1), system.shape[0], cuda.gridsize(1)):
+        b = system[p]
+        if b < 0:
+            continue
+        if sys_int[b, I_SNAPSHOT]:
+            for d in range(2):
+                snap_particle[p, SN_POS + d] = pos[p, d]
+                snap_particle[p, SN_VEL + d] = vel[p, d]
+                snap_particle[p, SN_FORCE + d] = force[p, d]
+                snap_particle[p, SN_BUILD + d] = pos_build[p, d]
+            snap_particle[p, SN_OMEGA] = omega[p]
+            snap_particle[p, SN_TORQUE] = torque[p]
+            snap_particle[p, SN_COUNT] = nbr_count[p]
+            for s in range(nbr_count[p]):
+                snap_nbr[p, s] = nbr[p, s]
+                for d in range(2):
+                    snap_pair[p, s, d] = spring[p, s, d]
+                    snap_pair[p, s, 2 + d] = pair_force[p, s, d]
+        elif sys_int[b, I_RESTORE]:
+            for d in range(2):
+                pos[p, d] = snap_particle[p, SN_POS + d]
+                vel[p, d] = snap_particle[p, SN_VEL + d]
+                force[p, d] = snap_particle[p, SN_FORCE + d]
+                pos_build[p, d] = snap_particle[p, SN_BUILD + d]
+            omega[p] = snap_particle[p, SN_OMEGA]
+            torque[p] = snap_particle[p, SN_TORQUE]
+            nbr_count[p] = int(snap_particle[p, SN_COUNT])
+            for s in range(nbr_count[p]):
+                nbr[p, s] = snap_nbr[p, s]
+                for d in range(2):
+                    spring[p, s, d] = snap_pair[p, s, d]
+                    pair_force[p, s, d] = snap_pair[p, s, 2 + d]
+
+
+@cuda.jit(device=True)
+def _prepare_remeasure(sys_int):
+    """After a snapshot / restore: only the restored systems are measured again (no second deformation)."""
+    for b in range(cuda.grid(1), sys_int.shape[0], cuda.gridsize(1)):
+        sys_int[b, I_DEFORM] = 0
+        sys_int[b, I_MEASURE] = sys_int[b, I_RESTORE]
+        sys_int[b, I_RESTORE] = 0
+        sys_int[b, I_SNAPSHOT] = 0
+        sys_int[b, I_RESET] = 0
+
+
 # ---------------------------------------------------------------------------------------- the kernel
 @cuda.jit
 def advance(n_steps, resume_at_rebuild, status, sys_int, sys_real, system, pos, vel, omega, force, torque,
             radius, mass, inertia, kick_v, kick_w, pos_build, nbr, nbr_count, spring, pair_force, new_nbr,
-            new_spring, touching, cell_count, cell_members, cell_system, part, partial, log):
+            new_spring, touching, cell_count, cell_members, cell_system, part, partial, log, kick_noise,
+            snap_particle, snap_nbr, snap_pair):
     """Advance every running system by up to ``n_steps`` steps (cooperative launch, BLOCK threads per block).
 
-    Stops early when no system runs, a log is full, or a capacity overflowed (status[S_OVERFLOW]:
+    Stops early when no system runs, a log is full, an agitated system needs new kicks from the
+    host (status[S_NEED_KICKS]; checked between steps), or a capacity overflowed (status[S_OVERFLOW]:
     the host grows the arrays and relaunches with ``resume_at_rebuild = 1``, which redoes the
     interrupted rebuild; nothing before it is repeated).
     """
     grid = cuda.cg.this_grid()
     shared = cuda.shared.array((BLOCK, N_Q), float64)
     for step in range(n_steps):
-        if status[S_ACTIVE] == 0 or status[S_LOG_FULL] != 0:
+        if status[S_ACTIVE] == 0 or status[S_LOG_FULL] != 0 or status[S_NEED_KICKS] != 0:
             break
         if step > 0 or resume_at_rebuild == 0:
             _kick_drift(status, sys_int, sys_real, system, pos, vel, omega, force, torque, kick_v, kick_w,
-                        pos_build)
+                        pos_build, kick_noise)
             grid.sync()
         if status[S_ANY_REBUILD] != 0:
             _rebuild_prepare(sys_int, sys_real, system, pos, cell_count, cell_system)
@@ -622,7 +722,7 @@ def advance(n_steps, resume_at_rebuild, status, sys_int, sys_real, system, pos, 
             _deform_and_measure(status, sys_int, sys_real, system, pos, vel, omega, force, torque, radius, mass,
                                 inertia, nbr, nbr_count, pair_force, touching, part)
             grid.sync()
-            if status[S_ANY_MEASURE] != 0:
+            while status[S_ANY_MEASURE] != 0:  # a second pass measures the states restored after failed settling
                 sweep = 0
                 while True:
                     flag = S_PEEL + sweep % 3
@@ -640,3 +740,16 @@ def advance(n_steps, resume_at_rebuild, status, sys_int, sys_real, system, pos, 
                 if status[S_ANY_RESET] != 0:
                     _reset_springs(sys_int, system, nbr_count, spring)
                     grid.sync()
+                if status[S_ANY_SNAPSHOT] == 0 and status[S_ANY_RESTORE] == 0:
+                    break
+                _snapshot_or_restore(sys_int, system, pos, vel, omega, force, torque, pos_build, nbr, nbr_count,
+                                     spring, pair_force, snap_particle, snap_nbr, snap_pair)
+                grid.sync()
+                restored = status[S_ANY_RESTORE] != 0
+                _prepare_remeasure(sys_int)
+                grid.sync()
+                if not restored:
+                    break
+                _deform_and_measure(status, sys_int, sys_real, system, pos, vel, omega, force, torque, radius,
+                                    mass, inertia, nbr, nbr_count, pair_force, touching, part)
+                grid.sync()
