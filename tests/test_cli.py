@@ -42,3 +42,10 @@ def test_bad_input_file_is_one_line(tmp_path):
 def test_resume_without_checkpoint_is_an_error(tmp_path):
     result = runner.invoke(app, ["compress", "--out", str(tmp_path / "p.h5"), "--resume", "--quiet"])
     assert result.exit_code == 2 and "no checkpoint" in result.output
+
+
+def test_reproduce_with_an_unknown_backend_is_one_line_and_runs_nothing(tmp_path):
+    result = runner.invoke(app, ["reproduce", "--out", str(tmp_path / "r"), "--backend", "gpu", "--quiet"])
+    assert result.exit_code == 2
+    assert result.output.count("\n") == 1 and "backend = 'gpu'" in result.output
+    assert not (tmp_path / "r" / "runs" / "manifest.json").exists()

@@ -244,13 +244,15 @@ def reproduce(
     master_seed: int = typer.Option(1, help="seed from which every sample's seed is derived"),
     workers: Optional[int] = typer.Option(None, help="samples run at once [all cores]"),
     scheduler: Optional[str] = typer.Option(None, help="Dask: 'local' (LocalCluster) or tcp://host:port"),
+    backend: str = typer.Option("numba", help="numba (CPU workers) | cuda (all samples as one GPU batch; "
+                                "preset paper)"),
     quiet: bool = typer.Option(False, help="no live progress display"),
 ):
     """The paper's result in one command: both protocols, analysis, figures 1–6 and a report."""
     from .reproduce import reproduce as run
 
     with EnsembleProgress(quiet) as progress:
-        results = run(out, preset, master_seed=master_seed, workers=workers, scheduler=scheduler,
+        results = run(out, preset, master_seed=master_seed, workers=workers, scheduler=scheduler, backend=backend,
                       command=_command_line(), progress=progress, samples=samples, n=n)
     effect = results["effect"]
     typer.echo(f"{out / 'index.html'}")

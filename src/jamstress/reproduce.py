@@ -74,8 +74,11 @@ def specs_from(params: dict, master_seed: int, threads: int = 1, checkpoint_inte
 
 def reproduce(out, preset: str = "quick", *, master_seed: int = 1, workers: int | None = None,
               scheduler: str | None = None, threads: int = 1, checkpoint_interval: float = 300.0,
-              command: str = "", progress: Callable[[dict], None] | None = None, **overrides) -> dict:
-    """Run the ensembles, analyse each protocol, write the report into ``out``; returns the results dict."""
+              backend: str = "numba", command: str = "", progress: Callable[[dict], None] | None = None,
+              **overrides) -> dict:
+    """Run the ensembles, analyse each protocol, write the report into ``out``; returns the results dict.
+    ``backend="cuda"`` runs every sample in one GPU batch (the paper preset; the quick preset's capped
+    relaxations are CPU-only)."""
     from .analysis import analyze, load_analysis
     from .ensemble import run_ensembles
     from .report import write_report
@@ -83,7 +86,8 @@ def reproduce(out, preset: str = "quick", *, master_seed: int = 1, workers: int 
     out = Path(out)
     params = preset_parameters(preset, **overrides)
     specs = specs_from(params, master_seed, threads, checkpoint_interval)
-    manifest = run_ensembles(specs, out / "runs", workers=workers, scheduler=scheduler, progress=progress)
+    manifest = run_ensembles(specs, out / "runs", workers=workers, scheduler=scheduler, progress=progress,
+                             backend=backend)
     analyses, summaries, first = {}, {}, {}
     (out / "analysis").mkdir(parents=True, exist_ok=True)
     for spec in specs:
