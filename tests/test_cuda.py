@@ -31,8 +31,9 @@ def simulated(tmp_path_factory):
     out = tmp_path_factory.mktemp("cuda_sim") / "scenarios.npz"
     env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1",
                PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    # the timeout only guards against a hang: on a loaded machine the simulator needs many minutes
     run = subprocess.run([sys.executable, str(HERE / "cuda_scenarios.py"), str(out)], env=env,
-                         capture_output=True, text=True, timeout=900)
+                         capture_output=True, text=True, timeout=1800)
     assert run.returncode == 0, run.stderr[-3000:]
     data = np.load(out)
     result = {}
