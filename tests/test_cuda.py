@@ -235,6 +235,20 @@ class TestRealGPU:
         assert np.abs(runs[0].forces - cpu.forces).max() <= 1e-9 * scale
         assert np.abs(naive.min_image(runs[0].positions - cpu.positions, cpu.box)).max() <= 1e-12
 
+    def test_three_protocols_run_to_the_end(self):
+        """The protocol scenario (settling, failed settling with the overshoot restored, agitation) on the
+        hardware: twice the same bits; every system jammed at or above the target band."""
+        from numba import cuda
+
+        if not cuda.is_available():
+            pytest.skip("no CUDA device")
+        first, second = scenarios.protocol("cuda"), scenarios.protocol("cuda")
+        for name in first:
+            assert np.array_equal(first[name], second[name]), name
+        for k, s in enumerate(scenarios.PROTOCOL_SETTINGS):
+            assert first[f"s{k}_log_jammed"][-1]
+            assert first[f"s{k}_log_pressure"][-1] >= (1 - s.get("pressure_tolerance", 0.01)) * s["target_pressure"]
+
 
 def test_gpu_verify_smoke(tmp_path):
     """benchmarks/gpu_verify.py end to end at tiny sizes on the simulator: every section reports, no errors,
