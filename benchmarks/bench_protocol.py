@@ -46,7 +46,7 @@ def run_jamstress(packing: js.Packing, model: js.HertzMindlin, settings, threads
     wall = time.perf_counter() - t0
     s = result.summary
     return {"wall_s": wall, "md_wall_s": wall, "cycles": s["cycles"], "md_steps": s["md_steps"],
-            "packing_fraction": s["packing_fraction"], "pressure": s["pressure"], "z": s["z"]}
+            "packing_fraction": s["packing_fraction"], "pressure": s["pressure"]}
 
 
 def _lammps_state(lmp, n):
@@ -123,7 +123,7 @@ def run_lammps(packing: js.Packing, model: js.HertzMindlin, settings, threads: i
         lmp.close()
     phi = float(np.pi * np.sum(packing.radii**2) / (lbox[0] * lbox[1]))
     return {"wall_s": wall, "md_wall_s": md_wall, "pressure_wall_s": pressure_wall, "cycles": cycles,
-            "md_steps": int(md_steps), "packing_fraction": phi, "pressure": float(pressure), "z": float("nan")}
+            "md_steps": int(md_steps), "packing_fraction": phi, "pressure": float(pressure)}
 
 
 def main(argv=None):
@@ -149,12 +149,13 @@ def main(argv=None):
     print(f"jamstress done in {ours['wall_s']:.1f} s", flush=True)
     theirs = run_lammps(packing, model, settings, a.threads)
     print(f"LAMMPS done in {theirs['wall_s']:.1f} s (of which pressure by jamstress {theirs['pressure_wall_s']:.1f} s)")
-    print(f"\n| code | cycles | MD steps | φ final | P final | wall s | MD s | particle-steps/s |")
+    print("\n| code | cycles | MD steps | φ final | P final | wall s | MD s | particle-steps/s |")
     print("|---|---|---|---|---|---|---|---|")
     for name, r in (("jamstress", ours), ("LAMMPS", theirs)):
         rate = a.n * r["md_steps"] / r["md_wall_s"]
         print(f"| {name} | {r['cycles']} | {r['md_steps']} | {r['packing_fraction']:.4f} | {r['pressure']:.2f} | "
               f"{r['wall_s']:.1f} | {r['md_wall_s']:.1f} | {rate:.3g} |")
+    print("(jamstress MD s includes its per-cycle contact statistics; LAMMPS MD s is its run commands)")
     step_ratio = (theirs["md_wall_s"] / theirs["md_steps"]) / (ours["md_wall_s"] / ours["md_steps"])
     print(f"\nwall time LAMMPS / jamstress: {theirs['wall_s'] / ours['wall_s']:.2f} "
           f"(LAMMPS MD only: {theirs['md_wall_s'] / ours['wall_s']:.2f}); "
