@@ -1,4 +1,8 @@
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -21,3 +25,47 @@ def overlapping_packing(n=200, phi=0.88, seed=0, v_scale=1.0, w_scale=1.0, **kwa
 @pytest.fixture
 def dense():
     return overlapping_packing()
+
+
+# ---------------------------------------------------------------- the CUDA-simulator scenarios (test_cuda.py)
+_simulator = {}
+
+
+def _needs_simulator(item) -> bool:
+    return "simulated" in getattr(item, "fixturenames", ())
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The tests that wait for the simulator run last, so that the others run beside it."""
+    waiting = [item for item in items if _needs_simulator(item)]
+    items[:] = [item for item in items if not _needs_simulator(item)] + waiting
+
+
+def pytest_collection_finish(session):
+    """Start tests/cuda_scenarios.py on numba's CUDA simulator as soon as the tests are known, if any needs it:
+    the simulator keeps one core busy for minutes, so it runs beside the other tests on the second core."""
+    if session.config.option.collectonly or not any(_needs_simulator(item) for item in session.items):
+        return
+    folder = Path(tempfile.mkdtemp(prefix="jamstress_cuda_sim_"))
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1",
+               PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    with open(folder / "output.txt", "w") as output:  # a file, not a pipe: nothing can fill up and stall it
+        process = subprocess.Popen([sys.executable, str(Path(__file__).parent / "cuda_scenarios.py"),
+                                    str(folder / "scenarios.npz")], env=env, stdout=output, stderr=subprocess.STDOUT)
+    _simulator.update(process=process, folder=folder)
+
+
+def simulator_scenarios(timeout: float) -> Path:
+    """Wait for the simulator subprocess started at collection; its .npz (asserts it ran and succeeded)."""
+    assert "process" in _simulator, "the simulator subprocess was not started at collection"
+    returncode = _simulator["process"].wait(timeout=timeout)
+    assert returncode == 0, (_simulator["folder"] / "output.txt").read_text()[-3000:]
+    return _simulator["folder"] / "scenarios.npz"
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if "process" in _simulator:
+        if _simulator["process"].poll() is None:
+            _simulator["process"].kill()
+            _simulator["process"].wait()
+        shutil.rmtree(_simulator["folder"], ignore_errors=True)

@@ -3,7 +3,8 @@
 The CPU-only runs use numba's CUDA simulator, which numba enables only if NUMBA_ENABLE_CUDASIM=1
 is set before numba is first imported: that cannot be switched on inside this test process
 (numba is already imported, and the other tests need the real CPU compiler). So one subprocess
-(``tests/cuda_scenarios.py``) runs every scenario on the simulated GPU and saves its arrays; the
+(``tests/cuda_scenarios.py``, started by conftest.py right after collection, beside the other
+tests) runs every scenario on the simulated GPU and saves its arrays; the
 tests below run the same scenarios with the numba engine here and compare (trackpy style: one
 class, every engine). Sizes are tiny: the simulator runs each GPU thread as a Python thread.
 Tests marked ``gpu`` need a real GPU with numba-cuda (``pytest -m gpu``).
@@ -21,21 +22,17 @@ import pytest
 import cuda_scenarios as scenarios
 import jamstress as js
 import naive
+from conftest import simulator_scenarios
 
 HERE = Path(__file__).parent
 
 
 @pytest.fixture(scope="session")
-def simulated(tmp_path_factory):
-    """Every scenario run once on numba's CUDA simulator (one subprocess), as {scenario: {name: array}}."""
-    out = tmp_path_factory.mktemp("cuda_sim") / "scenarios.npz"
-    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1",
-               PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+def simulated():
+    """Every scenario run once on numba's CUDA simulator, as {scenario: {name: array}}: one subprocess,
+    started by conftest.py right after collection so that it runs beside the other tests."""
     # the timeout only guards against a hang: on a loaded machine the simulator needs many minutes
-    run = subprocess.run([sys.executable, str(HERE / "cuda_scenarios.py"), str(out)], env=env,
-                         capture_output=True, text=True, timeout=1800)
-    assert run.returncode == 0, run.stderr[-3000:]
-    data = np.load(out)
+    data = np.load(simulator_scenarios(timeout=1800))
     result = {}
     for key in data.files:
         scenario, name = key.split("/", 1)
