@@ -62,6 +62,17 @@ def _cell_need(sim: Simulation, ncx: int, ncy: int) -> int:
     return int(np.bincount(cx + ncx * cy, minlength=ncx * ncy).max())
 
 
+def _checked_list(items, name: str, cls, noun: str) -> list:
+    """``items`` as a non-empty list of ``cls``; else a one-line error naming the entry."""
+    items = list(items)
+    if not items:
+        raise fail(name, "empty list", f"a batch needs at least one {noun}")
+    for k, item in enumerate(items):
+        if not isinstance(item, cls):
+            raise fail(f"{name}[{k}]", type(item).__name__, f"expected a jamstress.{cls.__name__}")
+    return items
+
+
 def _cooperative_blocks(args, wanted: int) -> int:
     """Blocks of the cooperative launch: the wanted number, capped by what fits on the device at once."""
     if config.ENABLE_CUDASIM:
@@ -84,12 +95,7 @@ class DeviceBatch:
     def __init__(self, simulations, *, slot_capacity: int | None = None, cell_capacity: int | None = None,
                  growth_margin: int = DEFAULT_MARGIN, log_capacity: int = 256,
                  kick_capacity: int = DEFAULT_KICK_CAPACITY):
-        sims = list(simulations)
-        if not sims:
-            raise fail("simulations", "empty list", "a batch needs at least one system")
-        for k, sim in enumerate(sims):
-            if not isinstance(sim, Simulation):
-                raise fail(f"simulations[{k}]", type(sim).__name__, "expected a jamstress.Simulation")
+        sims = _checked_list(simulations, "simulations", Simulation, "system")
         for name, value in (("slot_capacity", slot_capacity), ("cell_capacity", cell_capacity)):
             if value is not None and not (isinstance(value, int) and value >= 1):
                 raise fail(name, value, "must be a positive integer or None")
@@ -424,18 +430,11 @@ def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT
     batch_options : DeviceBatch's slot_capacity, cell_capacity, growth_margin, log_capacity, kick_capacity
     Returns one CompressionResult per packing (same log fields and summary as the CPU engine).
     """
-    packings = list(packings)
-    if not packings:
-        raise fail("packings", "empty list", "a batch needs at least one packing")
-    for k, p in enumerate(packings):
-        if not isinstance(p, Packing):
-            raise fail(f"packings[{k}]", type(p).__name__, "expected a jamstress.Packing")
+    packings = _checked_list(packings, "packings", Packing, "packing")
     models = list(model) if isinstance(model, (list, tuple)) else [model] * len(packings)
     if len(models) != len(packings):
         raise fail("model", f"{len(models)} models", f"expected one per packing ({len(packings)})")
-    for k, m in enumerate(models):
-        if not isinstance(m, HertzMindlin):
-            raise fail(f"model[{k}]", type(m).__name__, "expected a jamstress.HertzMindlin")
+    models = _checked_list(models, "model", HertzMindlin, "model")
     settings = [s if isinstance(s, CompressSettings) else settings_from(**dict(s)) for s in settings_list]
     if len(settings) != len(packings):
         raise fail("settings_list", f"{len(settings)} entries", f"expected one per packing ({len(packings)})")
