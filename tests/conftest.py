@@ -41,14 +41,19 @@ def pytest_collection_modifyitems(session, config, items):
     items[:] = [item for item in items if not _needs_simulator(item)] + waiting
 
 
+def simulator_environment() -> dict:
+    """This environment with numba's CUDA simulator on and this jamstress importable (for subprocesses)."""
+    return dict(os.environ, NUMBA_ENABLE_CUDASIM="1",
+                PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+
+
 def pytest_collection_finish(session):
     """Start tests/cuda_scenarios.py on numba's CUDA simulator as soon as the tests are known, if any needs it:
     the simulator keeps one core busy for minutes, so it runs beside the other tests on the second core."""
     if session.config.option.collectonly or not any(_needs_simulator(item) for item in session.items):
         return
     folder = Path(tempfile.mkdtemp(prefix="jamstress_cuda_sim_"))
-    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1",
-               PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    env = simulator_environment()
     with open(folder / "output.txt", "w") as output:  # a file, not a pipe: nothing can fill up and stall it
         process = subprocess.Popen([sys.executable, str(Path(__file__).parent / "cuda_scenarios.py"),
                                     str(folder / "scenarios.npz")], env=env, stdout=output, stderr=subprocess.STDOUT)

@@ -11,7 +11,6 @@ Tests marked ``gpu`` need a real GPU with numba-cuda (``pytest -m gpu``).
 """
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -22,7 +21,7 @@ import pytest
 import cuda_scenarios as scenarios
 import jamstress as js
 import naive
-from conftest import simulator_scenarios
+from conftest import simulator_environment, simulator_scenarios
 
 HERE = Path(__file__).parent
 
@@ -250,10 +249,9 @@ class TestRealGPU:
 def test_gpu_verify_smoke(tmp_path):
     """benchmarks/gpu_verify.py end to end at tiny sizes on the simulator: every section reports, no errors,
     and the simulated GPU equals the CPU engine bit for bit and itself run to run."""
-    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1",
-               PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
     run = subprocess.run([sys.executable, str(HERE.parent / "benchmarks" / "gpu_verify.py"), "--smoke",
-                          "--out", str(tmp_path)], env=env, capture_output=True, text=True, timeout=600)
+                          "--out", str(tmp_path)], env=simulator_environment(), capture_output=True, text=True,
+                         timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     record = json.loads((tmp_path / "gpu_verify.json").read_text())
     assert (tmp_path / "gpu_verify.md").read_text().startswith("| section |")
