@@ -36,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 import jamstress as js  # noqa: E402
 import lammps_runner as lr  # noqa: E402
+from bench_lammps import _gather, _system_commands  # noqa: E402
 from jamstress.protocols import Compressor, settings_from  # noqa: E402
 
 
@@ -49,14 +50,11 @@ def run_jamstress(packing: js.Packing, model: js.HertzMindlin, settings, threads
             "packing_fraction": s["packing_fraction"], "pressure": s["pressure"]}
 
 
-def _lammps_state(lmp, n):
-    ids = np.asarray(lmp.numpy.extract_atom("id"))[:n]
-    order = np.argsort(ids)
+def _lammps_state(lmp):
+    """Box lengths and, in id order, positions from the box origin, velocities, ω of a LAMMPS run."""
     lo, hi = lmp.extract_box()[:2]
-    x = np.array(lmp.numpy.extract_atom("x"))[:n, :2][order] - np.array(lo[:2])
-    v = np.array(lmp.numpy.extract_atom("v"))[:n, :2][order]
-    w = np.array(lmp.numpy.extract_atom("omega"))[:n, 2][order]
-    return (hi[0] - lo[0], hi[1] - lo[1]), x, v, w
+    x = _gather(lmp, "x", 2) - np.array(lo[:2])
+    return (hi[0] - lo[0], hi[1] - lo[1]), x, _gather(lmp, "v", 2), _gather(lmp, "omega", None)[:, 2]
 
 
 def lammps_pressure(box, x, v, w, radii, model, dt, skin) -> float:
@@ -66,7 +64,6 @@ def lammps_pressure(box, x, v, w, radii, model, dt, skin) -> float:
 
 
 def run_lammps(packing: js.Packing, model: js.HertzMindlin, settings, threads: int) -> dict:
-    n = packing.n
     s = settings
     skin = 0.3 * float(packing.radii.min())  # jamstress' default skin (simulation.py)
     args = list(lr.QUIET_ARGS)
@@ -80,21 +77,17 @@ def run_lammps(packing: js.Packing, model: js.HertzMindlin, settings, threads: i
         with tempfile.TemporaryDirectory() as tmp:
             data = os.path.join(tmp, "start.data")
             lr.write_data_file(data, packing.box, packing.positions, packing.radii)
-            lmp.commands_list([
-                "units lj", "atom_style sphere", "dimension 2", "boundary p p p", "comm_modify vel yes",
-                f"read_data {data}", "set group all density/disc 1.0", f"neighbor {skin!r} bin",
-                "neigh_modify delay 0 every 1 check yes", pair, "pair_coeff * *",
+            lmp.commands_list(_system_commands(data, skin=skin, dt=s.dt) + [
+                pair, "pair_coeff * *",
                 "variable dlx internal 0.0", "variable dly internal 0.0", "variable zero equal 0.0",
                 "fix deform all deform 1 x variable v_dlx v_zero y variable v_dly v_zero remap x",
-                "fix 1 all nve/sphere disc", "fix 2 all enforce2d", f"timestep {s.dt!r}",
                 "variable f2 atom fx*fx+fy*fy", "compute tq all property/atom tqz", "variable t1 atom abs(c_tq)",
                 "compute fmax all reduce max v_f2 v_t1",
                 f"variable relaxed equal (c_fmax[1]<{tol * tol!r})&&(c_fmax[2]<{tol!r})",
                 "fix halt all halt 1 v_relaxed > 0.5 error continue",
                 "thermo 0", "run 0 post no",
             ])
-        masses = np.array(lmp.numpy.extract_atom("rmass"))[:n][np.argsort(np.asarray(lmp.numpy.extract_atom("id"))[:n])]
-        if not np.allclose(masses, np.pi * packing.radii**2, rtol=1e-14):
+        if not np.allclose(_gather(lmp, "rmass", None), np.pi * packing.radii**2, rtol=1e-14):
             raise RuntimeError("LAMMPS disk masses differ from pi r^2")
         l0 = np.array(packing.box, dtype=float)
         box = l0.copy()
@@ -113,7 +106,7 @@ def run_lammps(packing: js.Packing, model: js.HertzMindlin, settings, threads: i
             md_steps += lmp.extract_global("ntimestep") - step0
             cycles += 1
             t = time.perf_counter()
-            lbox, x, v, w = _lammps_state(lmp, n)
+            lbox, x, v, w = _lammps_state(lmp)
             pressure = lammps_pressure(lbox, x, v, w, packing.radii, model, s.dt, skin)
             pressure_wall += time.perf_counter() - t
             if pressure >= s.target_pressure or cycles >= s.max_cycles:

@@ -22,6 +22,7 @@ def check_backend(backend: str) -> str:
         raise fail("backend", backend, f"expected one of {', '.join(BACKENDS)}")
     return backend
 
+
 PARALLEL_MIN_PARTICLES = 8000  # below this, threads cost more in synchronisation than they save (measured)
 
 
