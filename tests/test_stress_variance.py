@@ -87,6 +87,25 @@ def test_sample_to_sample_term():
         assert dP**2 / 4 > 10 * se  # the term matters here
 
 
+def test_leave_one_out_is_the_variance_of_the_sub_ensemble():
+    """Fourier: row s equals pressure_variance of the ensemble without sample s; circles: the
+    kept contributions and offsets reproduce V and its pooled form exactly."""
+    ps = [st.synthetic.random_contacts(300, 1.2, s, force_scale=1.0 + 0.1 * s) for s in range(4)]  # unequal ⟨P⟩
+    R = [1.0, 2.0, 3.0]
+    full = st.pressure_variance(ps, R, n_max=64)
+    loo = full.leave_one_out()
+    for s in range(len(ps)):
+        rest = st.pressure_variance([p for t, p in enumerate(ps) if t != s], R, n_max=64)
+        np.testing.assert_allclose(loo[s], rest.V, rtol=1e-10)
+    circ = st.pressure_variance(ps, R, method="circles", n_circles=500, seed=3)
+    np.testing.assert_array_equal(circ.V, circ.contributions.mean(axis=0))
+    np.testing.assert_allclose(circ.offsets.sum(axis=0), 0.0, atol=1e-12 * np.abs(circ.offsets).max())
+    integrated = st.pressure_variance(ps, R, n_max=64, integrated=True)
+    np.testing.assert_allclose(integrated.leave_one_out(), loo * (np.pi * np.asarray(R) ** 2) ** 2, rtol=1e-12)
+    with pytest.raises(js.JamstressError, match="n_samples"):
+        st.pressure_variance(ps[:1], R, n_max=64).leave_one_out()
+
+
 def test_random_contacts_have_normal_pressure_fluctuations():
     """Independent random contacts: V_P ∝ R^−2 (η ≈ 2) and V_P πR² ≈ S_P(k → 0)."""
     ps = [st.synthetic.random_contacts(2000, 1.2, s) for s in range(3)]

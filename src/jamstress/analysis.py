@@ -23,7 +23,8 @@ checks), ``n_circles`` = 2000, ``margin`` = 2 largest diameters (walled).
 
 The output (attrs ``kind = "analysis"``) holds groups ``pressure_spectrum``, ``torque_spectrum``
 (datasets k, k_lo, k_hi, S, stderr, counts), ``pressure_variance``, ``torque_variance`` (R, V,
-stderr, truncation), ``exponents`` (attrs nu, nu_err, eta, eta_err, nu_plus_eta, ranges),
+stderr, truncation), ``exponents`` (attrs nu, nu_err, eta, eta_err, nu_plus_eta, ranges, the
+error kinds: η's error is the jackknife over samples when there are ≥ 3, see ``stress.fit_eta``),
 ``checks`` (per-input datasets and a JSON ``summary`` attribute), ``inputs`` (box_pressure,
 packing_fraction, n_contacts, n_particles per input), and attributes ``inputs`` (JSON list of
 absolute paths), ``input_metadata`` (JSON list), ``parameters`` (JSON), ``frame``,
@@ -112,9 +113,9 @@ def _default_radii(packings, regions, n):
 def _fit(fn, obj, rng):
     try:
         e = fn(obj, rng)
-        return e.value, e.err, e.fit.n_points, ""
+        return e.value, e.err, e.fit.n_points, e.error_kind, ""
     except JamstressError as exc:
-        return math.nan, math.nan, 0, str(exc)
+        return math.nan, math.nan, 0, "", str(exc)
 
 
 def _write_dataclass(group, obj, fields):
@@ -185,8 +186,8 @@ def analyze(inputs, output, *, n_max: int = DEFAULTS["n_max"], radii=None, n_bin
         vt = st.torque_variance(packings, R, method, **vkw)
     except JamstressError as exc:
         raise JamstressError(f"{paths[0]} (ensemble of {len(paths)}): {exc}") from None
-    nu, nu_err, nu_n, nu_note = _fit(st.fit_nu, sp, nu_range)
-    eta, eta_err, eta_n, eta_note = _fit(st.fit_eta, vp, eta_range)
+    nu, nu_err, nu_n, nu_err_kind, nu_note = _fit(st.fit_nu, sp, nu_range)
+    eta, eta_err, eta_n, eta_err_kind, eta_note = _fit(st.fit_eta, vp, eta_range)
     rho = cross.rho
     iso_ok = iso.dof > 0
     summary = {
@@ -229,7 +230,8 @@ def analyze(inputs, output, *, n_max: int = DEFAULTS["n_max"], radii=None, n_bin
             g = f.create_group("exponents")
             for k_, v in (("nu", nu), ("nu_err", nu_err), ("eta", eta), ("eta_err", eta_err),
                           ("nu_plus_eta", nu + eta), ("nu_plus_eta_err", math.hypot(nu_err, eta_err)),
-                          ("nu_points", nu_n), ("eta_points", eta_n)):
+                          ("nu_points", nu_n), ("eta_points", eta_n), ("nu_error_kind", nu_err_kind),
+                          ("eta_error_kind", eta_err_kind)):
                 g.attrs[k_] = v
             g.attrs["nu_range"] = np.asarray(nu_range)
             g.attrs["eta_range"] = np.asarray(eta_range)

@@ -29,12 +29,16 @@ class FitResult:
 
 @dataclass(frozen=True)
 class Exponent:
-    """An exponent (ν or η) = −slope, with its error and the underlying fit."""
+    """An exponent (ν or η) = −slope, with its error and the underlying fit.
+
+    error_kind: "fit" (the fit's slope_err) or "jackknife" (over samples, see ``fit_eta``).
+    """
 
     name: str
     value: float
     err: float
     fit: FitResult
+    error_kind: str = "fit"
 
 
 def fit_exponent(x, y, yerr=None, x_range=None) -> FitResult:
@@ -89,7 +93,19 @@ def fit_nu(spectrum, k_range) -> Exponent:
 
 
 def fit_eta(variance, R_range) -> Exponent:
-    """η from V_P(R) ∝ R^−η over ``R_range`` (a ``Variance``; fit only R ≪ L)."""
+    """η from V_P(R) ∝ R^−η over ``R_range`` (a ``Variance``; fit only R ≪ L).
+
+    The values V(R) at different R come from the same circles and samples, so their errors are
+    strongly correlated and the fit's slope_err (which treats them as independent) is not the
+    error of η. With ≥ 3 samples the error is therefore the jackknife over samples: the same
+    weighted fit of each leave-one-out ensemble, err² = (S−1)/S Σ_s (η_s − mean η_s)². With fewer
+    samples it is the fit's slope_err (error_kind "fit").
+    """
     err = variance.stderr if np.all(variance.stderr > 0) else None
     f = fit_exponent(variance.R, variance.V, err, R_range)
-    return Exponent("eta", -f.slope, f.slope_err, f)
+    if variance.n_samples < 3 or variance.contributions is None:
+        return Exponent("eta", -f.slope, f.slope_err, f)
+    slopes = np.array([fit_exponent(variance.R, v, err, R_range).slope for v in variance.leave_one_out()])
+    s = slopes.size
+    jackknife = float(np.sqrt((s - 1) / s * np.sum((slopes - slopes.mean()) ** 2)))
+    return Exponent("eta", -f.slope, jackknife, f, "jackknife")

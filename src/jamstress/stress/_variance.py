@@ -24,7 +24,9 @@ sample, with samples weighted equally:
   (2R ≤ the region's shorter side); distances are plain differences.
 
 Standard errors: with ≥ 2 samples, over samples (std of the per-sample contributions v_s,
-ddof = 1, / √S). With one sample: "circles" gives the error of the variance of n iid draws,
+ddof = 1, / √S). The per-sample contributions v_s(R) = ⟨(X − X̄)²⟩ over centres in sample s and
+offsets ⟨X⟩_s − X̄ (X̄ the ensemble mean) are kept, so ``leave_one_out`` gives the variance of
+every sub-ensemble without sample s exactly (for the jackknife error of η, ``fit_eta``). With one sample: "circles" gives the error of the variance of n iid draws,
 √((m₄ − m₂²)/n) (conditional on the packing); "fourier" gives the Gaussian-field estimate
 √(Σ_{half plane} 2 w_R⁴ |X_k|⁴) (k and −k counted once), the spread expected from one realisation.
 """
@@ -50,7 +52,9 @@ METHODS = ("fourier", "circles")
 class Variance:
     """V_X(R) per radius. R, V, stderr (len(R),); truncation (fourier: tail estimate, else zeros);
     n_samples, method, error_kind ("samples" | "modes" | "circles"), quantity, integrated
-    (True: (πR²)² V, the variance of the window-integrated quantity), n_max / n_circles used."""
+    (True: (πR²)² V, the variance of the window-integrated quantity), n_max / n_circles used;
+    contributions (S, len(R)): ⟨(X − X̄)²⟩ per sample, so V = contributions.mean(0);
+    offsets (S, len(R)): ⟨X⟩_s − X̄ per sample (both in the units of V and √V)."""
 
     R: np.ndarray
     V: np.ndarray
@@ -63,6 +67,16 @@ class Variance:
     integrated: bool = False
     n_max: int | None = None
     n_circles: int | None = None
+    contributions: np.ndarray | None = None
+    offsets: np.ndarray | None = None
+
+    def leave_one_out(self) -> np.ndarray:
+        """(S, len(R)): row s is V over the ensemble without sample s (pooled as V itself)."""
+        if self.contributions is None or self.n_samples < 2:
+            raise fail("variance.n_samples", self.n_samples, "leave-one-out needs >= 2 samples with their contributions")
+        rest = self.n_samples - 1
+        c, o = self.contributions, self.offsets
+        return (c.sum(axis=0) - c) / rest - ((o.sum(axis=0) - o) / rest) ** 2
 
 
 def window(k, R) -> np.ndarray:
@@ -189,7 +203,8 @@ def _fourier_variance(plist, R, quantity, n_max, tol):
         mode_var.append(mv)
     per = np.array(per)
     x0 = np.array(x0)
-    contrib = per + ((x0 - x0.mean()) ** 2)[:, None]
+    offsets = np.repeat((x0 - x0.mean())[:, None], R.size, axis=1)
+    contrib = per + offsets**2
     V = contrib.mean(axis=0)
     if len(plist) >= 2:
         err = contrib.std(axis=0, ddof=1) / np.sqrt(len(plist))
@@ -197,7 +212,7 @@ def _fourier_variance(plist, R, quantity, n_max, tol):
     else:
         err = np.sqrt(mode_var[0])
         kind = "modes"
-    return V, err, trunc, kind, used[0]
+    return V, err, trunc, kind, used[0], contrib, offsets
 
 
 def _auto_nmax(box, rmin):
@@ -222,6 +237,7 @@ def _circle_variance(plist, R, quantity, n_circles, seed, regions=None):
     mean = vals.mean(axis=(0, 2))
     dev2 = (vals - mean[None, :, None]) ** 2
     contrib = dev2.mean(axis=2)  # (S, nR)
+    offsets = vals.mean(axis=2) - mean[None, :]
     V = contrib.mean(axis=0)
     if len(plist) >= 2:
         err = contrib.std(axis=0, ddof=1) / np.sqrt(len(plist))
@@ -231,7 +247,7 @@ def _circle_variance(plist, R, quantity, n_circles, seed, regions=None):
         m4 = (dev2[0] ** 2).mean(axis=1)
         err = np.sqrt(np.maximum(m4 - m2**2, 0.0) / n_circles)
         kind = "circles"
-    return V, err, kind
+    return V, err, kind, contrib, offsets
 
 
 def _variance(packings, radii, quantity, method, n_max, tol, n_circles, seed, integrated, margin=None):
@@ -245,19 +261,20 @@ def _variance(packings, radii, quantity, method, n_max, tol, n_circles, seed, in
     regions = [analysis_region(p, margin) if not g.periodic else None for p, g in zip(raw, plist)]
     R = _radii(radii, [g.box for g in plist if g.periodic], hmax, method, [r for r in regions if r is not None])
     if method == "fourier":
-        V, err, trunc, kind, used = _fourier_variance(plist, R, quantity, n_max, tol)
+        V, err, trunc, kind, used, contrib, offsets = _fourier_variance(plist, R, quantity, n_max, tol)
         nc = None
     else:
         if not (isinstance(n_circles, (int, np.integer)) and n_circles >= 2):
             raise fail("n_circles", n_circles, "must be an integer >= 2")
-        V, err, kind = _circle_variance(plist, R, quantity, int(n_circles), seed, regions)
+        V, err, kind, contrib, offsets = _circle_variance(plist, R, quantity, int(n_circles), seed, regions)
         trunc = np.zeros(R.size)
         used, nc = None, int(n_circles)
     if integrated:
         f = (np.pi * R * R) ** 2
-        V, err, trunc = V * f, err * f, trunc * f
+        V, err, trunc, contrib, offsets = V * f, err * f, trunc * f, contrib * f, offsets * np.sqrt(f)
     return Variance(R=R, V=V, stderr=err, truncation=trunc, n_samples=len(plist), method=method, error_kind=kind,
-                    quantity=quantity, integrated=bool(integrated), n_max=used, n_circles=nc)
+                    quantity=quantity, integrated=bool(integrated), n_max=used, n_circles=nc,
+                    contributions=contrib, offsets=offsets)
 
 
 def pressure_variance(packings, radii, method: str = "fourier", *, n_max=None, tol: float = 1e-8,
