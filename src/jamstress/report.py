@@ -12,7 +12,8 @@ import pegs`` then ``jamstress analyze``). Figures (PNG, and PDF next to them):
    axes (the comparison the paper makes between Figs. 1–3 and 5–6).
 
 Uncertainties: sample means carry the standard error over samples; S_P, S_τ and V_P carry
-the standard errors stored by ``analyze``; ν, η carry their fit errors. The protocol effect is
+the standard errors stored by ``analyze``; ν carries its fit error, η its jackknife error over
+samples (``stress.fit_eta``). The protocol effect is
 stated as (a) the ratio of S_P/⟨P⟩² in the lowest k bin, frictional over frictionless-until-
 jamming, with its propagated error, (b) η of both, and (c) the ratio of V_P/⟨P⟩² at the largest R,
 each with the distance in standard errors; "shown" needs (a) and (b) beyond two standard errors.
@@ -256,7 +257,8 @@ def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dic
           f"Command: `{command}`", "", effect_text, "",
           "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
     md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
-    md += ["", "Errors: standard error over samples; ν, η: fit errors (ranges in the analysis files). "
+    md += ["", "Errors: standard error over samples; ν: fit error, η: jackknife over samples "
+           "(ranges in the analysis files). "
            "Paper values: N = 16000 simulations of the seed paper; sample counts are not given there.", ""]
     for png in pngs:
         md += [f"![{png.stem}](figures/{png.name})", "", captions[png.stem], ""]
@@ -272,8 +274,8 @@ def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dic
          f"<p>Command: <code>{esc(command)}</code></p>", f"<p>{esc(effect_text)}</p>", "<table>",
          "<tr>" + "".join(f"<th>{esc(c)}</th>" for c in rows[0]) + "</tr>"]
     h += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows[1:]]
-    h += ["</table>", "<p>Errors: standard error over samples; ν, η: fit errors. Paper values: N = 16000 "
-          "simulations of the seed paper.</p>"]
+    h += ["</table>", "<p>Errors: standard error over samples; ν: fit error, η: jackknife over samples. "
+          "Paper values: N = 16000 simulations of the seed paper.</p>"]
     for png in pngs:
         h += [f'<figure><img src="figures/{esc(png.name)}" alt="{esc(png.stem)}">'
               f"<figcaption>{esc(captions[png.stem])}</figcaption></figure>"]

@@ -73,7 +73,8 @@ class Variance:
     def leave_one_out(self) -> np.ndarray:
         """(S, len(R)): row s is V over the ensemble without sample s (pooled as V itself)."""
         if self.contributions is None or self.n_samples < 2:
-            raise fail("variance.n_samples", self.n_samples, "leave-one-out needs >= 2 samples with their contributions")
+            raise fail("variance.n_samples", self.n_samples,
+                       "leave-one-out needs >= 2 samples with their contributions")
         rest = self.n_samples - 1
         c, o = self.contributions, self.offsets
         return (c.sum(axis=0) - c) / rest - ((o.sum(axis=0) - o) / rest) ** 2
