@@ -24,11 +24,12 @@ sample, with samples weighted equally:
   (2R ≤ the region's shorter side); distances are plain differences.
 
 Standard errors: with ≥ 2 samples, over samples (std of the per-sample contributions v_s,
-ddof = 1, / √S). The per-sample contributions v_s(R) = ⟨(X − X̄)²⟩ over centres in sample s and
-offsets ⟨X⟩_s − X̄ (X̄ the ensemble mean) are kept, so ``leave_one_out`` gives the variance of
-every sub-ensemble without sample s exactly (for the jackknife error of η, ``fit_eta``). With one sample: "circles" gives the error of the variance of n iid draws,
+ddof = 1, / √S). With one sample: "circles" gives the error of the variance of n iid draws,
 √((m₄ − m₂²)/n) (conditional on the packing); "fourier" gives the Gaussian-field estimate
 √(Σ_{half plane} 2 w_R⁴ |X_k|⁴) (k and −k counted once), the spread expected from one realisation.
+The per-sample contributions v_s(R) = ⟨(X − X̄)²⟩ over the centres of sample s and the offsets
+⟨X⟩_s − X̄ (X̄ the ensemble mean) are kept, so ``Variance.leave_one_out`` gives the variance of
+every sub-ensemble without one sample exactly (the jackknife error of η, ``fit_eta``).
 """
 
 from __future__ import annotations
