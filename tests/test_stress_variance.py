@@ -88,8 +88,9 @@ def test_sample_to_sample_term():
 
 
 def test_leave_one_out_is_the_variance_of_the_sub_ensemble():
-    """Fourier: row s equals pressure_variance of the ensemble without sample s; circles: the
-    kept contributions and offsets reproduce V and its pooled form exactly."""
+    """Fourier: row s equals pressure_variance of the ensemble without sample s. Circles: the
+    last row equals the circle variance of the first S − 1 packings (the same random centres,
+    which are drawn sample by sample)."""
     ps = [st.synthetic.random_contacts(300, 1.2, s, force_scale=1.0 + 0.1 * s) for s in range(4)]  # unequal ⟨P⟩
     R = [1.0, 2.0, 3.0]
     full = st.pressure_variance(ps, R, n_max=64)
@@ -98,8 +99,8 @@ def test_leave_one_out_is_the_variance_of_the_sub_ensemble():
         rest = st.pressure_variance([p for t, p in enumerate(ps) if t != s], R, n_max=64)
         np.testing.assert_allclose(loo[s], rest.V, rtol=1e-10)
     circ = st.pressure_variance(ps, R, method="circles", n_circles=500, seed=3)
-    np.testing.assert_array_equal(circ.V, circ.contributions.mean(axis=0))
-    np.testing.assert_allclose(circ.offsets.sum(axis=0), 0.0, atol=1e-12 * np.abs(circ.offsets).max())
+    first = st.pressure_variance(ps[:-1], R, method="circles", n_circles=500, seed=3)
+    np.testing.assert_allclose(circ.leave_one_out()[-1], first.V, rtol=1e-10)
     integrated = st.pressure_variance(ps, R, n_max=64, integrated=True)
     np.testing.assert_allclose(integrated.leave_one_out(), loo * (np.pi * np.asarray(R) ** 2) ** 2, rtol=1e-12)
     with pytest.raises(js.JamstressError, match="n_samples"):
