@@ -21,6 +21,7 @@ import pytest
 import cuda_scenarios as scenarios
 import jamstress as js
 import naive
+from jamstress.protocols import settings_from
 from conftest import simulator_environment, simulator_scenarios
 
 HERE = Path(__file__).parent
@@ -241,9 +242,9 @@ class TestRealGPU:
         first, second = scenarios.protocol("cuda"), scenarios.protocol("cuda")
         for name in first:
             assert np.array_equal(first[name], second[name]), name
-        for k, s in enumerate(scenarios.PROTOCOL_SETTINGS):
+        for k, settings in enumerate(settings_from(**d) for d in scenarios.PROTOCOL_SETTINGS):
             assert first[f"s{k}_log_jammed"][-1]
-            assert first[f"s{k}_log_pressure"][-1] >= (1 - s.get("pressure_tolerance", 0.01)) * s["target_pressure"]
+            assert first[f"s{k}_log_pressure"][-1] >= (1 - settings.pressure_tolerance) * settings.target_pressure
 
 
 def test_gpu_verify_smoke(tmp_path):
