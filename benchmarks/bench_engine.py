@@ -22,8 +22,11 @@ from bench_lammps import (DEFAULT_CONTACT, lammps_mpi_steps_per_second, lammps_s
                           make_dense_packing)
 
 
-def jamstress_steps_per_second(packing: js.Packing, model: js.HertzMindlin, dt, n_steps, skin, threads, warmup=100):
-    sim = js.Simulation(packing, model, dt=dt, skin=skin, threads=threads, check_dt=False)
+def jamstress_steps_per_second(packing: js.Packing, model: js.HertzMindlin, dt, n_steps, skin, threads, warmup=100,
+                               **options):
+    """(particle-steps/s of ``run(n_steps)`` after ``run(warmup)``, contacts per particle at the end);
+    ``options`` go to ``Simulation``."""
+    sim = js.Simulation(packing, model, dt=dt, skin=skin, threads=threads, check_dt=False, **options)
     sim.run(warmup)
     t = time.perf_counter()
     sim.run(n_steps)

@@ -165,7 +165,7 @@ def make_dense_packing(n=16000, phi=0.84, seed=0, *, cache=True, verbose=False):
 
 
 def lammps_steps_per_second(box, positions, radii, *, kn, kt, gamma_n, gamma_t, mu, dampflag,
-                            dt, n_steps, skin, threads, warmup=100, return_info=False):
+                            dt, n_steps, skin, threads, warmup=100, return_info=False, velocities=None):
     """Particle-steps per second of LAMMPS gran/hertz/history, one MPI rank.
 
     ``threads=None``: the plain (non-OpenMP) pair style.  ``threads=k``:
@@ -175,6 +175,7 @@ def lammps_steps_per_second(box, positions, radii, *, kn, kt, gamma_n, gamma_t, 
     ``(rate, info)`` with contacts per particle and max overlap / (R_i+R_j)
     at the end, and the thread count LAMMPS reports.  "contacts per
     particle" is the mean coordination number z = 2 N_contacts / N.
+    ``velocities`` (N, 2): initial velocities (default: at rest).
     """
     n = len(radii)
     args = list(lr.QUIET_ARGS)
@@ -186,7 +187,7 @@ def lammps_steps_per_second(box, positions, radii, *, kn, kt, gamma_n, gamma_t, 
     try:
         with tempfile.TemporaryDirectory() as tmp:
             data = os.path.join(tmp, "bench.data")
-            lr.write_data_file(data, box, positions, radii)
+            lr.write_data_file(data, box, positions, radii, velocities=velocities)
             lmp.commands_list(_system_commands(data, skin=skin, dt=dt))
         lmp.commands_list(
             [

@@ -318,3 +318,54 @@ def test_viscous_damping_shortens_a_relaxation_and_resumes_bitwise(tmp_path):
     assert np.array_equal(a.positions, b.positions) and np.array_equal(a.velocities, b.velocities)
     with pytest.raises(js.JamstressError, match="viscous_damping = -1.0: must be a non-negative rate"):
         js.Simulation(p, js.HertzMindlin(), 2e-4, viscous_damping=-1.0)
+
+
+def _cold_gas_with_collisions(seed=6, at_rest=False):
+    """A dilute gas where most disks rest or drift slowly, a few move fast and three pairs start
+    overlapping at rest: collisions, rebuilds and speed-ups from zero all happen within 30000 steps.
+    ``at_rest``: only the three pairs, overlapping more, and everything else still (no speed at first)."""
+    rng = np.random.default_rng(seed)
+    p = js.Packing.random(n=300, packing_fraction=0.55, seed=seed)
+    pos = p.positions.copy()
+    vel = np.zeros((p.n, 2))
+    slow = (rng.random(p.n) < 0.5) & (not at_rest)
+    vel[slow] = 1e-3 * rng.normal(size=(slow.sum(), 2))
+    if not at_rest:
+        vel[:5] = 0.2 * rng.normal(size=(5, 2))
+    inside = 0.99 if at_rest else 0.999
+    for i in (10, 20, 30):  # move i's nearest neighbor j along their line just inside contact, both at rest
+        d = naive.min_image(pos - pos[i], p.box)
+        dist = np.hypot(d[:, 0], d[:, 1]) - p.radii - p.radii[i]
+        dist[i] = np.inf
+        j = int(np.argmin(dist))
+        pos[j] = pos[i] + inside * (p.radii[i] + p.radii[j]) * d[j] / np.linalg.norm(d[j])
+        vel[i] = vel[j] = 0.0
+    return js.Packing(box=p.box, positions=pos, radii=p.radii, velocities=vel,
+                      omegas=rng.normal(size=p.n) * slow)
+
+
+@pytest.mark.parametrize("at_rest, viscous_damping", [(False, 0.0), (False, 1.0), (True, 0.0)])
+def test_sparse_stepping_gives_the_plain_loops_bits(at_rest, viscous_damping):
+    """Evaluating only the pairs of particles that may touch (the serial default) changes no bit of
+    the trajectory: positions, velocities, spins, forces, springs and contact flags all equal the
+    plain loop's, over collisions, neighbor rebuilds and reselections of the active set (also when a
+    disk outruns the speed bound the set was chosen with: from rest, the bound is zero)."""
+    p = _cold_gas_with_collisions(at_rest=at_rest)
+    model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
+    sims, contacts_seen = {}, {}
+    for window in (0, js.simulation.ACTIVE_WINDOW):
+        sim = js.Simulation(p, model, dt=2e-4, check_dt=False, threads=1, active_window=window,
+                            viscous_damping=viscous_damping)
+        contacts_seen[window] = sum(len(sim.contacts) for _ in range(300) if sim.run(100))
+        sims[window] = sim
+    plain, sparse = sims[0], sims[js.simulation.ACTIVE_WINDOW]
+    assert plain.sparse_steps == 0 and 0.5 * sparse.step < sparse.sparse_steps < sparse.step
+    assert sparse.rebuilds == plain.rebuilds > 0
+    assert contacts_seen[0] == contacts_seen[js.simulation.ACTIVE_WINDOW] > 20  # collisions, not only the 3 pairs
+    for name in set(js.Simulation.ENGINE_STATE) - {"_pair_torque"}:  # written by the threaded kernels only
+        assert getattr(sparse, name).tobytes() == getattr(plain, name).tobytes(), name
+
+
+def test_active_window_must_be_a_non_negative_integer():
+    with pytest.raises(js.JamstressError, match="active_window"):
+        js.Simulation(overlapping_packing(n=20), js.HertzMindlin(), dt=1e-4, active_window=-1)

@@ -9,6 +9,7 @@ import pytest
 
 import jamstress as js
 import naive
+from jamstress.protocols import LOG_FIELDS
 
 # small and quick: a dense random start, large strain steps, low target pressure
 FAST = dict(strain_step=2e-3, target_pressure=2.0)
@@ -165,3 +166,23 @@ def test_capped_relaxations_end_in_a_relaxed_state_on_target(relaxed_jamming):
         assert not early.any()
     pk = res.packing
     assert pk.metadata["compression"]["jamming"]["cycle"] == log["cycle"][first]
+
+
+@pytest.mark.parametrize("protocol", ["frictional", "frictionless-until-jamming", "agitated"])
+def test_sparse_stepping_leaves_every_protocol_bitwise_unchanged(monkeypatch, protocol):
+    """The serial engine's active-set stepping (exact by construction) against the plain loop,
+    through deformations, the friction switch, agitation kicks and settling."""
+    runs, sparse_steps = [], []
+    settings = js.CompressSettings(protocol=protocol, **FAST, agitation_amplitude=1e-4)
+    for window in (js.simulation.ACTIVE_WINDOW, 0):
+        monkeypatch.setattr(js.simulation, "ACTIVE_WINDOW", window)
+        compressor = js.Compressor(_start(n=40, seed=7), js.HertzMindlin(), settings)
+        runs.append(compressor.run())
+        sparse_steps.append(compressor.sim.sparse_steps)
+    sparse, plain = runs
+    assert sparse_steps[0] > 0 and sparse_steps[1] == 0
+    for name in ("positions", "velocities", "omegas"):
+        assert getattr(sparse.packing, name).tobytes() == getattr(plain.packing, name).tobytes(), name
+    assert sparse.packing.contacts.spring.tobytes() == plain.packing.contacts.spring.tobytes()
+    for name in LOG_FIELDS:
+        assert np.array_equal(sparse.log[name], plain.log[name]), name

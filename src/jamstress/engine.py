@@ -5,7 +5,9 @@ half kick of v and ω with the old forces, drift of x, neighbor check (rebuild w
 transfer if needed), forces at the new positions with the half-step velocities (history
 incremented), second half kick. Each pair is evaluated once (as i < j) into per-pair slots,
 then every particle gathers its pairs in ascending partner order, so the result does not depend
-on the number of threads.
+on the number of threads. The serial engine steps sparsely where it can: in a dilute or cold gas
+only the pairs of particles that may touch soon are evaluated (``_select_active``), with the same
+bits as evaluating every pair.
 """
 
 import numba
@@ -127,9 +129,12 @@ def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partne
 
 
 def _kick_impl(vel, omega, force, torque, kick_v, kick_w, keep, damped):
-    """Second half kick, then (if ``damped``) v, ω times ``keep``; returns (max |F|², max |τ|)."""
+    """Second half kick, then (if ``damped``) v, ω times ``keep``.
+
+    Returns (max |F|², max |τ|, max |v + dt/2m F|², the squared speed of the next drift)."""
     f2 = 0.0
     t1 = 0.0
+    fastest = 0.0
     for p in prange(vel.shape[0]):
         vel[p, 0] += kick_v[p] * force[p, 0]
         vel[p, 1] += kick_v[p] * force[p, 1]
@@ -140,7 +145,10 @@ def _kick_impl(vel, omega, force, torque, kick_v, kick_w, keep, damped):
             omega[p] *= keep
         f2 = max(f2, force[p, 0] * force[p, 0] + force[p, 1] * force[p, 1])
         t1 = max(t1, abs(torque[p]))
-    return f2, t1
+        wx = vel[p, 0] + kick_v[p] * force[p, 0]
+        wy = vel[p, 1] + kick_v[p] * force[p, 1]
+        fastest = max(fastest, wx * wx + wy * wy)
+    return f2, t1, fastest
 
 
 # each kernel twice: threaded (prange over the numba thread pool) and serial (no parallel-region
@@ -152,6 +160,94 @@ gather_serial = njit_variant(_gather_impl, "gather_serial")
 _kick_drift = njit_variant(_kick_drift_impl, "_kick_drift", parallel=True)
 _kick_drift_serial = njit_variant(_kick_drift_impl, "_kick_drift_serial")
 _kick = njit_variant(_kick_impl, "_kick", parallel=True)
+_kick_serial = njit_variant(_kick_impl, "_kick_serial")
+
+
+@numba.njit(cache=True)
+def _select_active(pos, vel, force, kick_v, radii, box, row_start, partner, touch, dt, window, active, active_list):
+    """Mark the particles that may touch a neighbor within the next ``window`` steps.
+
+    Sparse stepping (``run_steps`` with ``window`` > 0) evaluates only pairs of active particles;
+    every other particle has zero force and moves ballistically, exactly as the plain step would
+    move it. A pair makes both its particles active if it touches now or if its gap could close
+    within ``window`` steps when no particle drifts faster than v_bound = 2 × the fastest drift
+    speed now (|v + dt/2m F|, the velocity of the next drift), allowing for one rounding of every
+    coordinate per step. ``run_steps`` reselects as soon as some drift speed exceeds v_bound.
+    Returns (number of active particles, v_bound); ``active_list`` holds them in ascending order.
+    """
+    n = pos.shape[0]
+    fastest = 0.0
+    largest = 0.0
+    for p in range(n):
+        wx = vel[p, 0] + kick_v[p] * force[p, 0]
+        wy = vel[p, 1] + kick_v[p] * force[p, 1]
+        fastest = max(fastest, wx * wx + wy * wy)
+        largest = max(largest, abs(pos[p, 0]), abs(pos[p, 1]))
+        active[p] = False
+    v_bound = 2.0 * np.sqrt(fastest)
+    rounding = 4.0 * np.finfo(np.float64).eps * (largest + max(box[0], box[1]))
+    reach = window * (2.0 * v_bound * dt * (1.0 + 1e-12) + rounding) + 1e-12
+    for i in range(n):
+        for k in range(row_start[i], row_start[i + 1]):
+            j = partner[k]
+            if touch[k]:
+                active[i] = True
+                active[j] = True
+                continue
+            dx = _min_image(pos[i, 0] - pos[j, 0], box[0])
+            dy = _min_image(pos[i, 1] - pos[j, 1], box[1])
+            if np.sqrt(dx * dx + dy * dy) - (radii[i] + radii[j]) < reach:
+                active[i] = True
+                active[j] = True
+    count = 0
+    for p in range(n):
+        if active[p]:
+            active_list[count] = p
+            count += 1
+    return count, v_bound
+
+
+@numba.njit(cache=True)
+def _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, gamma_n,
+                            gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
+                            keep, damped, active, active_list, n_active):
+    """``_forces_and_kick_serial`` restricted to pairs of active particles (see ``_select_active``).
+
+    The skipped pairs are apart, so the plain step would add exact zeros for them; the active
+    particles' sums see the same nonzero terms in the same order, hence the same bits. Every
+    particle gets its second half kick. Returns (max |F|², max |τ|, max |v + dt/2m F|²).
+    The pair body repeats the serial kernel's on purpose: as a shared njit helper (even with
+    ``inline="always"``) both kernels ran 3–4× slower (measured, N = 2000).
+    """
+    for a in range(n_active):
+        p = active_list[a]
+        force[p, 0] = 0.0
+        force[p, 1] = 0.0
+        torque[p] = 0.0
+    for a in range(n_active):
+        i = active_list[a]
+        for k in range(row_start[i], row_start[i + 1]):
+            j = partner[k]
+            if not active[j]:
+                continue
+            dx = _min_image(pos[i, 0] - pos[j, 0], box[0])
+            dy = _min_image(pos[i, 1] - pos[j, 1], box[1])
+            t, fx, fy, ti, tj, sx, sy = pair_law_cpu(
+                dx, dy, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], omega[i], omega[j],
+                radii[i], radii[j], mass[i], mass[j], spring[k, 0], spring[k, 1],
+                kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
+            touch[k] = t
+            pair_force[k, 0] = fx
+            pair_force[k, 1] = fy
+            spring[k, 0] = sx
+            spring[k, 1] = sy
+            force[i, 0] += fx
+            force[i, 1] += fy
+            torque[i] += ti
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            torque[j] += tj
+    return _kick_serial(vel, omega, force, torque, kick_v, kick_w, keep, damped)
 
 
 @numba.njit(cache=True)
@@ -172,16 +268,32 @@ def rebuild(pos, radii, box, skin, row_start, partner, spring, parallel):
 def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, kick_v, kick_w, box,
               skin, r_max, pos_build, box_build, row_start, partner, col_start, col_pair, spring,
               pair_force, pair_torque, touch, kn, kt, gamma_n, gamma_t, mu, lever, dt, parallel,
-              keep, damped):
+              keep, damped, window):
     """Run up to n_steps velocity-Verlet steps; stop early once max|F| < force_tol and max|τ| < force_tol
-    (force_tol <= 0: never). Returns the number of steps done, the number of rebuilds and the
-    (possibly new) pair-list arrays. ``parallel`` selects the threaded or the serial kernels;
+    (force_tol <= 0: never). Returns the number of steps done, the number of rebuilds, the number
+    of sparse steps and the (possibly new) pair-list arrays. ``parallel`` selects the threaded or the serial kernels;
     ``damped`` multiplies v and ω by ``keep`` at the end of every step (velocity damping).
+    ``window`` > 0 (serial only) steps sparsely: every ``window`` steps, after a rebuild and
+    whenever a drift speed exceeds the bound, ``_select_active`` picks the particles that may
+    touch; while fewer than half are active only their pairs are evaluated. Same bits as 0.
     """
     rebuilds = 0
     done = 0
+    sparse_steps = 0
     tol2 = force_tol * force_tol
+    n = pos.shape[0]
+    sparse = window > 0 and not parallel
+    active = np.zeros(n if sparse else 0, np.bool_)
+    active_list = np.empty(n if sparse else 0, np.int64)
+    n_active = n
+    v_bound2 = 0.0
+    left = 0
     for _ in range(n_steps):
+        if sparse and left == 0:
+            n_active, v_bound = _select_active(pos, vel, force, kick_v, radii, box, row_start, partner, touch, dt,
+                                               window, active, active_list)
+            v_bound2 = v_bound * v_bound
+            left = window
         scale_x, scale_y, threshold = rebuild_threshold(box, box_build, skin, r_max)
         if parallel:
             worst = _kick_drift(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_build, scale_x, scale_y)
@@ -196,19 +308,30 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
             pair_torque = np.empty((partner.shape[0], 2))
             touch = np.empty(partner.shape[0], np.bool_)
             rebuilds += 1
-        if parallel:
+            n_active = n  # the new pair slots are all evaluated once, then the active set is reselected
+            left = 1
+        if sparse and 2 * n_active < n:
+            f2, t1, fastest = _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partner, spring,
+                                                      kn, kt, gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
+                                                      force, torque, kick_v, kick_w, keep, damped, active,
+                                                      active_list, n_active)
+            sparse_steps += 1
+            if fastest > v_bound2:
+                left = 1
+        elif parallel:
             pair_forces(pos, vel, omega, radii, mass, box, row_start, partner, spring,
                         kn, kt, gamma_n, gamma_t, mu, lever, dt, True, pair_force, pair_torque, touch)
             gather(row_start, col_start, col_pair, pair_force, pair_torque, force, torque)
-            f2, t1 = _kick(vel, omega, force, torque, kick_v, kick_w, keep, damped)
+            f2, t1, _ = _kick(vel, omega, force, torque, kick_v, kick_w, keep, damped)
         else:
             f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt,
                                              gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
                                              force, torque, kick_v, kick_w, keep, damped)
         done += 1
+        left -= 1
         if force_tol > 0.0 and f2 < tol2 and t1 < force_tol:
             break
-    return done, rebuilds, row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch
+    return done, rebuilds, sparse_steps, row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch
 
 
 @numba.njit(cache=True)

@@ -276,7 +276,7 @@ class Compressor:
 
     def run(self, stop_after_cycles: int | None = None) -> CompressionResult | None:
         """Cycle until the target pressure (then settle). With ``stop_after_cycles``, stop after that many
-        cycles of this call, write the checkpoint and return None (used to test resuming)."""
+        cycles of this call, write the checkpoint (if one is set) and return None; ``run`` again continues."""
         s = self.settings
         t_start = time.perf_counter()
         t_saved = t_start
@@ -300,7 +300,8 @@ class Compressor:
                     self.save_checkpoint()
                 if stop_after_cycles is not None and done_here >= stop_after_cycles and self.phase == "compress":
                     self.elapsed += time.perf_counter() - t_start
-                    self.save_checkpoint()
+                    if self.checkpoint is not None:
+                        self.save_checkpoint()
                     return None
             if self.phase == "settle":
                 last = {name: self.log[name][-1] for name in LOG_FIELDS}

@@ -23,6 +23,7 @@ def check_backend(backend: str) -> str:
     return backend
 
 
+ACTIVE_WINDOW = 64  # steps between selections of the active set (sparse serial stepping, exact)
 PARALLEL_MIN_PARTICLES = 8000  # below this, threads cost more in synchronisation than they save (measured)
 
 
@@ -42,6 +43,10 @@ class Simulation:
     viscous_damping : rate γ (1/time) of a background velocity damping: after every step
               v ← v e^{−γ dt}, ω ← ω e^{−γ dt} (a splitting of dv/dt = F/m − γ v); forces stay the
               contact forces, so relaxation criteria keep their meaning; 0 (default): pure NVE
+    active_window : serial engine only (default ACTIVE_WINDOW): every this many steps, pick the particles that may touch a
+              neighbor within the window; while fewer than half do, evaluate only their pairs and
+              move the others ballistically (exact: the same bits as 0, which evaluates every pair
+              every step); a large speed-up for dilute or cold gases
     backend : "numba" (CPU kernels) or "cuda" (``run`` uploads the state to the GPU engine of
               ``jamstress.cuda``, runs there and downloads it; setup and views stay on the CPU;
               no viscous damping there)
@@ -49,7 +54,7 @@ class Simulation:
 
     def __init__(self, packing: Packing, model: HertzMindlin, dt: float, *, skin: float | None = None,
                  threads: int | None = None, check_dt: bool = True, viscous_damping: float = 0.0,
-                 backend: str = "numba"):
+                 backend: str = "numba", active_window: int | None = None):
         if not isinstance(packing, Packing):
             raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
         if not packing.periodic:
@@ -88,12 +93,17 @@ class Simulation:
         self.r_max = float(self.radii.max())
         self.step = 0
         self.rebuilds = 0
+        self.sparse_steps = 0  # steps that evaluated only the active particles' pairs (diagnostic)
         self._kick_coefficients(packing)
         if not (isinstance(viscous_damping, (int, float)) and math.isfinite(viscous_damping) and viscous_damping >= 0):
             raise fail("viscous_damping", viscous_damping, "must be a non-negative rate (1/time)")
         if backend == "cuda" and viscous_damping:
             raise fail("viscous_damping", viscous_damping, "not implemented on the cuda backend")
         self.viscous_damping = float(viscous_damping)
+        active_window = ACTIVE_WINDOW if active_window is None else active_window
+        if not (isinstance(active_window, (int, np.integer)) and active_window >= 0):
+            raise fail("active_window", active_window, "must be a non-negative integer (steps)")
+        self.active_window = int(active_window)
         self._keep = math.exp(-self.viscous_damping * self.dt)
         self.forces = np.zeros((packing.n, 2))
         self.torques = np.zeros(packing.n)
@@ -183,11 +193,12 @@ class Simulation:
             self._pos_build, self._box_build, self._row_start, self._partner, self._col_start, self._col_pair,
             self._spring, self._pair_force, self._pair_torque, self._touch,
             m.kn, m.effective_kt, m.gamma_n, m.effective_gamma_t, m.mu, m.lever_arm_code, self.dt, self._parallel,
-            self._keep, self.viscous_damping > 0)
-        (done, rebuilds, self._row_start, self._partner, self._col_start, self._col_pair, self._spring,
+            self._keep, self.viscous_damping > 0, self.active_window)
+        (done, rebuilds, sparse, self._row_start, self._partner, self._col_start, self._col_pair, self._spring,
          self._pair_force, self._pair_torque, self._touch) = out
         self.step += done
         self.rebuilds += rebuilds
+        self.sparse_steps += sparse
         return done
 
     # ------------------------------------------------------------------ public
