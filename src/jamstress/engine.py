@@ -64,10 +64,22 @@ def _gather_impl(row_start, col_start, col_pair, pair_force, pair_torque, force,
         torque[p] = tq
 
 
-def _kick_drift_impl(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_build, scale_x, scale_y):
-    """First half kick and drift; returns max |u|² of the non-affine displacement since the list build."""
+def _kick_drift_impl(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_build, scale_x, scale_y,
+                     keep, damped, deferred, active):
+    """First half kick and drift; returns max |u|² of the non-affine displacement since the list build.
+
+    With ``deferred``, the particles not ``active`` first get the second half kick (and damping) of
+    the previous step, which sparse stepping postpones to here to save a pass over all particles."""
     worst = 0.0
     for p in prange(pos.shape[0]):
+        if deferred and not active[p]:
+            vel[p, 0] += kick_v[p] * force[p, 0]
+            vel[p, 1] += kick_v[p] * force[p, 1]
+            omega[p] += kick_w[p] * torque[p]
+            if damped:
+                vel[p, 0] *= keep
+                vel[p, 1] *= keep
+                omega[p] *= keep
         vel[p, 0] += kick_v[p] * force[p, 0]
         vel[p, 1] += kick_v[p] * force[p, 1]
         pos[p, 0] += dt * vel[p, 0]
@@ -129,13 +141,42 @@ def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partne
 
 
 def _kick_impl(vel, omega, force, torque, kick_v, kick_w, keep, damped):
-    """Second half kick, then (if ``damped``) v, ω times ``keep``.
+    """Second half kick, then (if ``damped``) v, ω times ``keep``; returns (max |F|², max |τ|)."""
+    f2 = 0.0
+    t1 = 0.0
+    for p in prange(vel.shape[0]):
+        vel[p, 0] += kick_v[p] * force[p, 0]
+        vel[p, 1] += kick_v[p] * force[p, 1]
+        omega[p] += kick_w[p] * torque[p]
+        if damped:
+            vel[p, 0] *= keep
+            vel[p, 1] *= keep
+            omega[p] *= keep
+        f2 = max(f2, force[p, 0] * force[p, 0] + force[p, 1] * force[p, 1])
+        t1 = max(t1, abs(torque[p]))
+    return f2, t1
 
-    Returns (max |F|², max |τ|, max |v + dt/2m F|², the squared speed of the next drift)."""
+
+# each kernel twice: threaded (prange over the numba thread pool) and serial (no parallel-region
+# overhead, the better choice for small systems or one thread); both give the same bits
+pair_forces = njit_variant(_pair_forces_impl, "pair_forces", parallel=True)
+pair_forces_serial = njit_variant(_pair_forces_impl, "pair_forces_serial")
+gather = njit_variant(_gather_impl, "gather", parallel=True)
+gather_serial = njit_variant(_gather_impl, "gather_serial")
+_kick_drift = njit_variant(_kick_drift_impl, "_kick_drift", parallel=True)
+_kick_drift_serial = njit_variant(_kick_drift_impl, "_kick_drift_serial")
+_kick = njit_variant(_kick_impl, "_kick", parallel=True)
+
+
+@numba.njit(cache=True)
+def _kick_some(vel, omega, force, torque, kick_v, kick_w, keep, damped, members, count):
+    """``_kick`` for the particles members[:count] only; returns (max |F|², max |τ|, max |v + dt/2m F|²)
+    over them, the last the squared speed of their next drift."""
     f2 = 0.0
     t1 = 0.0
     fastest = 0.0
-    for p in prange(vel.shape[0]):
+    for a in range(count):
+        p = members[a]
         vel[p, 0] += kick_v[p] * force[p, 0]
         vel[p, 1] += kick_v[p] * force[p, 1]
         omega[p] += kick_w[p] * torque[p]
@@ -151,20 +192,8 @@ def _kick_impl(vel, omega, force, torque, kick_v, kick_w, keep, damped):
     return f2, t1, fastest
 
 
-# each kernel twice: threaded (prange over the numba thread pool) and serial (no parallel-region
-# overhead, the better choice for small systems or one thread); both give the same bits
-pair_forces = njit_variant(_pair_forces_impl, "pair_forces", parallel=True)
-pair_forces_serial = njit_variant(_pair_forces_impl, "pair_forces_serial")
-gather = njit_variant(_gather_impl, "gather", parallel=True)
-gather_serial = njit_variant(_gather_impl, "gather_serial")
-_kick_drift = njit_variant(_kick_drift_impl, "_kick_drift", parallel=True)
-_kick_drift_serial = njit_variant(_kick_drift_impl, "_kick_drift_serial")
-_kick = njit_variant(_kick_impl, "_kick", parallel=True)
-_kick_serial = njit_variant(_kick_impl, "_kick_serial")
-
-
 @numba.njit(cache=True)
-def _select_active(pos, vel, force, kick_v, radii, box, row_start, partner, touch, dt, window, active, active_list):
+def _select_active(pos, vel, force, kick_v, radii, box, row_start, partner, touch, dt, window, active, members):
     """Mark the particles that may touch a neighbor within the next ``window`` steps.
 
     Sparse stepping (``run_steps`` with ``window`` > 0) evaluates only pairs of active particles;
@@ -173,7 +202,8 @@ def _select_active(pos, vel, force, kick_v, radii, box, row_start, partner, touc
     within ``window`` steps when no particle drifts faster than v_bound = 2 × the fastest drift
     speed now (|v + dt/2m F|, the velocity of the next drift), allowing for one rounding of every
     coordinate per step. ``run_steps`` reselects as soon as some drift speed exceeds v_bound.
-    Returns (number of active particles, v_bound); ``active_list`` holds them in ascending order.
+    Returns (number of active particles, v_bound); ``members`` holds the active particles in
+    ascending order, then the others.
     """
     n = pos.shape[0]
     fastest = 0.0
@@ -202,30 +232,37 @@ def _select_active(pos, vel, force, kick_v, radii, box, row_start, partner, touc
     count = 0
     for p in range(n):
         if active[p]:
-            active_list[count] = p
+            members[count] = p
             count += 1
+    rest = count
+    for p in range(n):
+        if not active[p]:
+            members[rest] = p
+            rest += 1
     return count, v_bound
 
 
 @numba.njit(cache=True)
 def _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, gamma_n,
                             gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
-                            keep, damped, active, active_list, n_active):
+                            keep, damped, active, members, n_active):
     """``_forces_and_kick_serial`` restricted to pairs of active particles (see ``_select_active``).
 
     The skipped pairs are apart, so the plain step would add exact zeros for them; the active
-    particles' sums see the same nonzero terms in the same order, hence the same bits. Every
-    particle gets its second half kick. Returns (max |F|², max |τ|, max |v + dt/2m F|²).
+    particles' sums see the same nonzero terms in the same order, hence the same bits. Only the
+    active particles get their second half kick here (the others' is deferred to the next drift,
+    see ``_kick_drift``); returns ``_kick_some``'s maxima over them. The others' are known: zero
+    force and torque, and a drift speed that cannot grow (at most v_bound / 2).
     The pair body repeats the serial kernel's on purpose: as a shared njit helper (even with
     ``inline="always"``) both kernels ran 3–4× slower (measured, N = 2000).
     """
     for a in range(n_active):
-        p = active_list[a]
+        p = members[a]
         force[p, 0] = 0.0
         force[p, 1] = 0.0
         torque[p] = 0.0
     for a in range(n_active):
-        i = active_list[a]
+        i = members[a]
         for k in range(row_start[i], row_start[i + 1]):
             j = partner[k]
             if not active[j]:
@@ -247,7 +284,7 @@ def _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partne
             force[j, 0] -= fx
             force[j, 1] -= fy
             torque[j] += tj
-    return _kick_serial(vel, omega, force, torque, kick_v, kick_w, keep, damped)
+    return _kick_some(vel, omega, force, torque, kick_v, kick_w, keep, damped, members, n_active)
 
 
 @numba.njit(cache=True)
@@ -283,22 +320,29 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
     tol2 = force_tol * force_tol
     n = pos.shape[0]
     sparse = window > 0 and not parallel
-    active = np.zeros(n if sparse else 0, np.bool_)
-    active_list = np.empty(n if sparse else 0, np.int64)
+    active = np.zeros(n, np.bool_)
+    members = np.empty(n if sparse else 0, np.int64)
     n_active = n
     v_bound2 = 0.0
     left = 0
+    deferred = False  # the inactive particles still owe the second half kick of the last step
     for _ in range(n_steps):
         if sparse and left == 0:
+            if deferred:
+                _kick_some(vel, omega, force, torque, kick_v, kick_w, keep, damped, members[n_active:], n - n_active)
+                deferred = False
             n_active, v_bound = _select_active(pos, vel, force, kick_v, radii, box, row_start, partner, touch, dt,
-                                               window, active, active_list)
+                                               window, active, members)
             v_bound2 = v_bound * v_bound
             left = window
         scale_x, scale_y, threshold = rebuild_threshold(box, box_build, skin, r_max)
         if parallel:
-            worst = _kick_drift(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_build, scale_x, scale_y)
+            worst = _kick_drift(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_build, scale_x, scale_y,
+                                keep, damped, False, active)
         else:
-            worst = _kick_drift_serial(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_build, scale_x, scale_y)
+            worst = _kick_drift_serial(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_build, scale_x,
+                                       scale_y, keep, damped, deferred, active)
+        deferred = False
         if threshold <= 0.0 or 4.0 * worst > threshold * threshold:
             row_start, partner, col_start, col_pair, spring = rebuild(pos, radii, box, skin, row_start, partner, spring,
                                                                       parallel)
@@ -314,7 +358,8 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
             f2, t1, fastest = _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partner, spring,
                                                       kn, kt, gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
                                                       force, torque, kick_v, kick_w, keep, damped, active,
-                                                      active_list, n_active)
+                                                      members, n_active)
+            deferred = True
             sparse_steps += 1
             if fastest > v_bound2:
                 left = 1
@@ -322,7 +367,7 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
             pair_forces(pos, vel, omega, radii, mass, box, row_start, partner, spring,
                         kn, kt, gamma_n, gamma_t, mu, lever, dt, True, pair_force, pair_torque, touch)
             gather(row_start, col_start, col_pair, pair_force, pair_torque, force, torque)
-            f2, t1, _ = _kick(vel, omega, force, torque, kick_v, kick_w, keep, damped)
+            f2, t1 = _kick(vel, omega, force, torque, kick_v, kick_w, keep, damped)
         else:
             f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt,
                                              gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
@@ -331,6 +376,8 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
         left -= 1
         if force_tol > 0.0 and f2 < tol2 and t1 < force_tol:
             break
+    if deferred:
+        _kick_some(vel, omega, force, torque, kick_v, kick_w, keep, damped, members[n_active:], n - n_active)
     return done, rebuilds, sparse_steps, row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch
 
 
