@@ -308,8 +308,9 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
               keep, damped, window):
     """Run up to n_steps velocity-Verlet steps; stop early once max|F| < force_tol and max|τ| < force_tol
     (force_tol <= 0: never). Returns the number of steps done, the number of rebuilds, the number
-    of sparse steps and the (possibly new) pair-list arrays. ``parallel`` selects the threaded or the serial kernels;
-    ``damped`` multiplies v and ω by ``keep`` at the end of every step (velocity damping).
+    of sparse steps and the (possibly new) pair-list arrays. ``parallel`` selects the threaded or
+    the serial kernels; ``damped`` multiplies v and ω by ``keep`` at the end of every step
+    (velocity damping).
     ``window`` > 0 (serial only) steps sparsely: every ``window`` steps, after a rebuild and
     whenever a drift speed exceeds the bound, ``_select_active`` picks the particles that may
     touch; while fewer than half are active only their pairs are evaluated. Same bits as 0.

@@ -43,10 +43,10 @@ class Simulation:
     viscous_damping : rate γ (1/time) of a background velocity damping: after every step
               v ← v e^{−γ dt}, ω ← ω e^{−γ dt} (a splitting of dv/dt = F/m − γ v); forces stay the
               contact forces, so relaxation criteria keep their meaning; 0 (default): pure NVE
-    active_window : serial engine only (default ACTIVE_WINDOW): every this many steps, pick the particles that may touch a
-              neighbor within the window; while fewer than half do, evaluate only their pairs and
-              move the others ballistically (exact: the same bits as 0, which evaluates every pair
-              every step); a large speed-up for dilute or cold gases
+    active_window : serial engine only (default ACTIVE_WINDOW): every this many steps, pick the
+              particles that may touch a neighbor within the window; while fewer than half do,
+              evaluate only their pairs and move the others ballistically (exact: the same bits as
+              0, which evaluates every pair every step); 4–7× faster in a cold gas (bench_gas.py)
     backend : "numba" (CPU kernels) or "cuda" (``run`` uploads the state to the GPU engine of
               ``jamstress.cuda``, runs there and downloads it; setup and views stay on the CPU;
               no viscous damping there)
