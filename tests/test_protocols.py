@@ -186,3 +186,13 @@ def test_sparse_stepping_leaves_every_protocol_bitwise_unchanged(monkeypatch, pr
     assert sparse.packing.contacts.spring.tobytes() == plain.packing.contacts.spring.tobytes()
     for name in LOG_FIELDS:
         assert np.array_equal(sparse.log[name], plain.log[name]), name
+
+
+def test_stopping_without_a_checkpoint_and_running_on_equals_one_run():
+    settings = js.CompressSettings(protocol="frictional", **FAST)
+    whole = js.compress(_start(n=32, seed=5), js.HertzMindlin(), "frictional", **FAST)
+    part = js.Compressor(_start(n=32, seed=5), js.HertzMindlin(), settings)
+    assert part.run(stop_after_cycles=5) is None and part.cycle == 5
+    rest = part.run()
+    assert rest.packing.positions.tobytes() == whole.packing.positions.tobytes()
+    assert np.array_equal(rest.log["pressure"], whole.log["pressure"])
