@@ -30,6 +30,16 @@ def _pair_forces_impl(pos, vel, omega, radii, mass, box, row_start, partner, spr
             j = partner[k]
             dx = _min_image(pos[i, 0] - pos[j, 0], box[0])
             dy = _min_image(pos[i, 1] - pos[j, 1], box[1])
+            radsum = radii[i] + radii[j]
+            if dx * dx + dy * dy >= radsum * radsum:  # apart: what the pair law returns, without the call
+                touch[k] = False
+                pair_force[k, 0] = 0.0
+                pair_force[k, 1] = 0.0
+                spring[k, 0] = 0.0
+                spring[k, 1] = 0.0
+                pair_torque[k, 0] = 0.0
+                pair_torque[k, 1] = 0.0
+                continue
             t, fx, fy, ti, tj, sx, sy = pair_law_cpu(
                 dx, dy, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], omega[i], omega[j],
                 radii[i], radii[j], mass[i], mass[j], spring[k, 0], spring[k, 1],
@@ -113,6 +123,14 @@ def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partne
             j = partner[k]
             dx = _min_image(pos[i, 0] - pos[j, 0], box[0])
             dy = _min_image(pos[i, 1] - pos[j, 1], box[1])
+            radsum = radii[i] + radii[j]
+            if dx * dx + dy * dy >= radsum * radsum:  # apart: what the pair law returns, without the call
+                touch[k] = False
+                pair_force[k, 0] = 0.0
+                pair_force[k, 1] = 0.0
+                spring[k, 0] = 0.0
+                spring[k, 1] = 0.0
+                continue
             t, fx, fy, ti, tj, sx, sy = pair_law_cpu(
                 dx, dy, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], omega[i], omega[j],
                 radii[i], radii[j], mass[i], mass[j], spring[k, 0], spring[k, 1],
@@ -269,6 +287,14 @@ def _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partne
                 continue
             dx = _min_image(pos[i, 0] - pos[j, 0], box[0])
             dy = _min_image(pos[i, 1] - pos[j, 1], box[1])
+            radsum = radii[i] + radii[j]
+            if dx * dx + dy * dy >= radsum * radsum:  # apart: what the pair law returns, without the call
+                touch[k] = False
+                pair_force[k, 0] = 0.0
+                pair_force[k, 1] = 0.0
+                spring[k, 0] = 0.0
+                spring[k, 1] = 0.0
+                continue
             t, fx, fy, ti, tj, sx, sy = pair_law_cpu(
                 dx, dy, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], omega[i], omega[j],
                 radii[i], radii[j], mass[i], mass[j], spring[k, 0], spring[k, 1],
