@@ -34,9 +34,10 @@ from typing import Callable
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from . import backends
 from .config import ModelConfig, PackingConfig, one_line
 from .errors import JamstressError, fail
-from .protocols import CompressSettings
+from .protocols import CompressSettings, check_settings_on
 
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 1
@@ -165,12 +166,11 @@ def _save_sample(result, spec: EnsembleSpec, index: int, paths: dict) -> dict:
     return result.summary
 
 
-def _run_on_gpu(todo: list, by_protocol: dict, outdir: Path, manifest: "Manifest") -> None:
-    """Every pending sample as one batch on the GPU (jamstress.cuda.compress_batch); no checkpoints there."""
-    from .cuda import compress_batch
-
+def _run_as_batch(backend: str, todo: list, by_protocol: dict, outdir: Path, manifest: "Manifest") -> None:
+    """Every pending sample as one batch of a batching backend (its ``compress_batch``); no checkpoints there."""
     specs = [by_protocol[e["protocol"]] for e in todo]
     starts = [_sample_start(spec, e["index"]) for spec, e in zip(specs, todo)]
+    compress_batch = backends.load(backend).compress_batch
     results = compress_batch([p for p, _ in starts], [spec.model.build() for spec in specs], [s for _, s in starts])
     for entry, spec, result in zip(todo, specs, results):
         paths = sample_paths(outdir, spec.protocol, entry["index"])
@@ -335,12 +335,15 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     scheduler : None (local process pool), "local" (Dask LocalCluster) or a Dask scheduler address
     retries   : attempts after a failure before a sample is marked "failed" (this run)
     progress  : called about once a second with {"done", "total", "failed", "running": [...], "eta_s"}
-    backend   : "numba" (CPU workers) or "cuda" (all pending samples as one GPU batch in this process)
+    backend   : a name of ``jamstress.backends``: "numba" (CPU workers), or a backend with the capability
+                "batching" ("cuda": all pending samples as one GPU batch in this process)
     Raises JamstressError (one line) at the end if any sample failed.
     """
-    from .simulation import check_backend
-
-    check_backend(backend)
+    b = backends.get(backend)
+    if not b.supports("batching") and b.module is not None:
+        raise fail("backend", backend, "ensembles run on the numba workers or as one batch of a batching backend")
+    for spec in specs:
+        check_settings_on(backend, spec.compress, f"{spec.protocol}.compress")
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise fail("out", str(outdir), "exists and is not a directory")
@@ -360,8 +363,8 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     total = sum(s.samples for s in specs)
     if not todo:
         return manifest
-    if backend == "cuda":
-        _run_on_gpu(todo, by_protocol, outdir, manifest)
+    if b.supports("batching"):
+        _run_as_batch(backend, todo, by_protocol, outdir, manifest)
         return manifest
     pool = _DaskPool(scheduler, workers) if scheduler else _LocalPool(workers)
     running: dict = {}  # future -> sample entry

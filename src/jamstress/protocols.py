@@ -41,11 +41,12 @@ from typing import Callable, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from . import backends
 from .errors import JamstressError, fail
 from .h5 import _write_packing, atomic_h5, open_jamstress, save_simulation
 from .model import HertzMindlin
 from .packing import Packing
-from .simulation import Simulation, check_backend
+from .simulation import Simulation
 
 PROTOCOLS = ("frictional", "frictionless-until-jamming", "agitated")
 LOG_FIELDS = ("cycle", "md_steps", "packing_fraction", "pressure", "z", "z_mechanical", "rattler_fraction",
@@ -79,6 +80,18 @@ class CompressSettings(BaseModel):
                                    "every MD step; paper: none stated, 0 = pure NVE")
 
 
+def check_settings_on(backend: str, settings: CompressSettings, field: str = "") -> None:
+    """Refuse, in one line, the settings that need a capability ``backend`` lacks (``field``: prefix of the name)."""
+    b = backends.get(backend)
+    prefix = f"{field}." if field else ""
+    if settings.viscous_damping != 0.0:
+        b.require("viscous_damping", f"{prefix}viscous_damping", settings.viscous_damping)
+    if settings.final_relax_steps is not None:
+        b.require("capped_final_relax", f"{prefix}final_relax_steps", settings.final_relax_steps)
+    if not settings.jamming_requires_relaxed:
+        b.require("unrelaxed_jamming", f"{prefix}jamming_requires_relaxed", settings.jamming_requires_relaxed)
+
+
 def settings_from(**kwargs) -> CompressSettings:
     """Validate keyword settings; a bad value is a one-line JamstressError naming the key."""
     try:
@@ -110,6 +123,46 @@ class CompressionResult:
         return Path(path)
 
 
+def jamming_record(row: dict) -> dict:
+    """What a summary keeps of the log row at jamming: packing_fraction, cycle, pressure, z_mechanical."""
+    return {"packing_fraction": row["packing_fraction"], "cycle": row["cycle"], "pressure": row["pressure"],
+            "z_mechanical": row["z_mechanical"]}
+
+
+def protocol_summary(settings: CompressSettings, log: dict, *, cycles: int, settle_iterations: int,
+                     wall_time_s: float, jamming: dict, velocities: np.ndarray, omegas: np.ndarray) -> dict:
+    """The summary of a finished compression, from its per-cycle ``log`` (LOG_FIELDS → arrays or lists,
+    the last row the final state), its counters, the ``jamming`` record ({} if it never jammed) and the
+    final velocities (n, 2) and ω (n,). A pure function: every backend calls it on its own log."""
+    log = {name: np.asarray(values) for name, values in log.items()}
+    last = {name: log[name][-1] for name in LOG_FIELDS}
+    s = settings
+    return {
+        "protocol": s.protocol, "n_particles": int(velocities.shape[0]),
+        "cycles": int(cycles), "settle_iterations": int(settle_iterations),
+        "md_steps": int(log["md_steps"].sum()), "wall_time_s": float(wall_time_s),
+        "packing_fraction": float(last["packing_fraction"]), "pressure": float(last["pressure"]),
+        "z": float(last["z"]), "z_mechanical": float(last["z_mechanical"]),
+        "rattler_fraction": float(last["rattler_fraction"]), "sliding_fraction": float(last["sliding_fraction"]),
+        "max_force": float(last["max_force"]), "max_torque": float(last["max_torque"]),
+        "max_velocity": float(np.sqrt(np.sum(velocities**2, axis=1)).max()),
+        "max_omega": float(np.abs(omegas).max()),
+        "unconverged_cycles": int(np.sum(~log["converged"].astype(bool))),
+        "on_target": bool(abs(last["pressure"] - s.target_pressure) <= s.pressure_tolerance * s.target_pressure),
+        "relaxed": bool(last["converged"]),  # the final state met force_tol (the test of Compressor._relax)
+        "jamming": jamming,
+    }
+
+
+def compression_result(packing: Packing, model: HertzMindlin, settings: CompressSettings, log: dict,
+                       summary: dict) -> CompressionResult:
+    """The CompressionResult of a finished compression: the final ``packing`` with the summary in its
+    metadata ("compression"), the log as arrays."""
+    log = {name: np.asarray(values) for name, values in log.items()}
+    packing = packing.replace(metadata={**packing.metadata, "compression": summary})
+    return CompressionResult(packing=packing, model=model, settings=settings, log=log, summary=summary)
+
+
 def _write_log(f, log: dict) -> None:
     g = f.create_group("compression_log")
     for name in LOG_FIELDS:
@@ -129,7 +182,11 @@ class Compressor:
 
     def __init__(self, packing: Packing, model: HertzMindlin, settings: CompressSettings, *,
                  checkpoint: str | Path | None = None, checkpoint_interval: float = 300.0,
-                 progress: Callable[[dict], None] | None = None, threads: int | None = None):
+                 progress: Callable[[dict], None] | None = None, threads: int | None = None,
+                 backend: str = "numba"):
+        if checkpoint is not None:
+            backends.get(backend).require("checkpoints", "checkpoint", str(checkpoint))
+        check_settings_on(backend, settings)
         self.model = model
         self.settings = settings
         self.checkpoint = None if checkpoint is None else Path(checkpoint)
@@ -146,7 +203,7 @@ class Compressor:
         start_model = model.with_mu(0.0) if settings.protocol == "frictionless-until-jamming" else model
         if packing is not None:
             self.sim = Simulation(packing, start_model, settings.dt, skin=settings.skin, threads=threads,
-                                  viscous_damping=settings.viscous_damping)
+                                  viscous_damping=settings.viscous_damping, backend=backend)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, path: Path | None = None) -> Path:
@@ -215,8 +272,7 @@ class Compressor:
             return  # an unrelaxed state counts only with a rigid backbone, not a gas of collisions
         self.jammed = True
         self.log["jammed"][-1] = True
-        self.jamming = {"packing_fraction": row["packing_fraction"], "cycle": row["cycle"],
-                        "pressure": row["pressure"], "z_mechanical": row["z_mechanical"]}
+        self.jamming = jamming_record(row)
         if self.settings.protocol == "frictionless-until-jamming":
             self.sim.set_model(self.model, reset_springs=True)
 
@@ -331,26 +387,10 @@ class Compressor:
 
     def _result(self) -> CompressionResult:
         sim = self.sim
-        log = {name: np.asarray(values) for name, values in self.log.items()}
-        last = {name: log[name][-1] for name in LOG_FIELDS}
-        summary = {
-            "protocol": self.settings.protocol, "n_particles": int(sim.positions.shape[0]),
-            "cycles": int(self.cycle), "settle_iterations": int(self.settle_iterations),
-            "md_steps": int(log["md_steps"].sum()), "wall_time_s": float(self.elapsed),
-            "packing_fraction": float(last["packing_fraction"]), "pressure": float(last["pressure"]),
-            "z": float(last["z"]), "z_mechanical": float(last["z_mechanical"]),
-            "rattler_fraction": float(last["rattler_fraction"]), "sliding_fraction": float(last["sliding_fraction"]),
-            "max_force": float(last["max_force"]), "max_torque": float(last["max_torque"]),
-            "max_velocity": float(np.sqrt(np.sum(sim.velocities**2, axis=1)).max()),
-            "max_omega": float(np.abs(sim.omegas).max()),
-            "unconverged_cycles": int(np.sum(~log["converged"].astype(bool))),
-            "on_target": bool(self._on_target(last)),
-            "relaxed": bool(last["converged"]),  # the final state met force_tol (the test of _relax)
-            "jamming": self.jamming,
-        }
-        packing = sim.packing
-        packing = packing.replace(metadata={**packing.metadata, "compression": summary})
-        return CompressionResult(packing=packing, model=self.model, settings=self.settings, log=log, summary=summary)
+        summary = protocol_summary(self.settings, self.log, cycles=self.cycle, settle_iterations=self.settle_iterations,
+                                   wall_time_s=self.elapsed, jamming=self.jamming, velocities=sim.velocities,
+                                   omegas=sim.omegas)
+        return compression_result(sim.packing, self.model, self.settings, self.log, summary)
 
 
 def compress(packing: Packing, model: HertzMindlin, protocol: str = "frictional", *,
@@ -360,20 +400,22 @@ def compress(packing: Packing, model: HertzMindlin, protocol: str = "frictional"
 
     Keyword settings are those of ``CompressSettings`` (target_pressure=72, strain_step=2e-5,
     force_tol=1e-7, dt=2e-4, ...). Returns a CompressionResult (final packing, per-cycle log, summary).
-    ``backend="cuda"`` runs the whole protocol on the GPU (``jamstress.cuda.compress_batch``; no
-    checkpoints, ``progress`` gets each log row).
+    ``backend``: a name of ``jamstress.backends``; one with the capability "device_protocol" runs the
+    whole protocol itself ("cuda": on the GPU, ``jamstress.cuda.compress_batch``; ``progress`` gets
+    each log row), any other runs ``Compressor`` on its ``Simulation``. Settings a backend cannot
+    honour (checkpoints on "cuda") are refused in one line.
     """
     if not isinstance(packing, Packing):
         raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
     if not isinstance(model, HertzMindlin):
         raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
     s = settings_from(protocol=protocol, **settings)
-    if check_backend(backend) == "cuda":
-        if checkpoint is not None:
-            raise fail("checkpoint", str(checkpoint), "checkpoints are written by the numba backend only")
-        from .cuda import compress_batch  # imports numba.cuda only when asked for
-
+    b = backends.get(backend)
+    if checkpoint is not None:
+        b.require("checkpoints", "checkpoint", str(checkpoint))
+    check_settings_on(backend, s)
+    if b.supports("device_protocol"):
         report = None if progress is None else (lambda system, row: progress(row))
-        return compress_batch([packing], model, [s], progress=report)[0]
+        return backends.load(backend).compress_batch([packing], model, [s], progress=report)[0]
     return Compressor(packing, model, s, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
-                      progress=progress).run()
+                      progress=progress, backend=backend).run()

@@ -7,20 +7,10 @@ import math
 import numba
 import numpy as np
 
-from . import engine
+from . import backends, engine
 from .errors import fail
 from .model import HertzMindlin
 from .packing import INERTIA_FACTOR, Contacts, Packing
-
-
-BACKENDS = ("numba", "cuda")
-
-
-def check_backend(backend: str) -> str:
-    """``backend`` if it is one of BACKENDS, else a one-line JamstressError."""
-    if backend not in BACKENDS:
-        raise fail("backend", backend, f"expected one of {', '.join(BACKENDS)}")
-    return backend
 
 
 ACTIVE_WINDOW = 64  # steps between selections of the active set (sparse serial stepping, exact)
@@ -47,9 +37,10 @@ class Simulation:
               particles that may touch a neighbor within the window; while fewer than half do,
               evaluate only their pairs and move the others ballistically (exact: the same bits as
               0, which evaluates every pair every step); 4–7× faster in a cold gas (bench_gas.py)
-    backend : "numba" (CPU kernels) or "cuda" (``run`` uploads the state to the GPU engine of
-              ``jamstress.cuda``, runs there and downloads it; setup and views stay on the CPU;
-              no viscous damping there)
+    backend : a name of ``jamstress.backends``: "numba" (CPU kernels) or another backend, whose
+              ``run`` takes the state there, runs and writes it back; setup and views stay on the
+              CPU ("cuda": the GPU engine of ``jamstress.cuda``); what a backend cannot do
+              (viscous damping on "cuda") is refused at construction
     """
 
     def __init__(self, packing: Packing, model: HertzMindlin, dt: float, *, skin: float | None = None,
@@ -61,7 +52,7 @@ class Simulation:
             raise fail("packing.periodic", False, "the engine simulates periodic packings only")
         if not isinstance(model, HertzMindlin):
             raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
-        self.backend = check_backend(backend)
+        self.backend = backends.get(backend).name
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise fail("dt", dt, "the time step must be a positive number")
         r_min = float(packing.radii.min())
@@ -97,8 +88,9 @@ class Simulation:
         self._kick_coefficients(packing)
         if not (isinstance(viscous_damping, (int, float)) and math.isfinite(viscous_damping) and viscous_damping >= 0):
             raise fail("viscous_damping", viscous_damping, "must be a non-negative rate (1/time)")
-        if backend == "cuda" and viscous_damping:
-            raise fail("viscous_damping", viscous_damping, "not implemented on the cuda backend")
+        if viscous_damping:
+            backends.get(backend).require("viscous_damping", "viscous_damping", viscous_damping)
+        backends.get(backend).require_lever_arm(model.lever_arm)
         self.viscous_damping = float(viscous_damping)
         active_window = ACTIVE_WINDOW if active_window is None else active_window
         if not (isinstance(active_window, (int, np.integer)) and active_window >= 0):
@@ -182,10 +174,9 @@ class Simulation:
                       self.forces, self.torques)
 
     def _run(self, n_steps: int, force_tol: float) -> int:
-        if self.backend == "cuda":
-            from .cuda.batch import run_simulation  # imports numba.cuda only when asked for
-
-            return run_simulation(self, n_steps, force_tol)
+        offload = backends.load(self.backend)  # None: the CPU engine below; else imported on first use
+        if offload is not None:
+            return offload.run_simulation(self, n_steps, force_tol)
         m = self.model
         out = engine.run_steps(
             n_steps, force_tol, self.positions, self.velocities, self.omegas, self.forces, self.torques,

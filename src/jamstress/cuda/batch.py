@@ -21,7 +21,8 @@ from .. import engine
 from ..errors import JamstressError, fail
 from ..model import HertzMindlin
 from ..packing import Packing
-from ..protocols import CompressSettings, CompressionResult, Compressor, settings_from
+from ..protocols import (LOG_FIELDS, CompressSettings, CompressionResult, check_settings_on, compression_result,
+                         jamming_record, protocol_summary, settings_from)
 from ..simulation import Simulation
 from . import kernels as K
 
@@ -441,11 +442,7 @@ def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT
     t0 = time.perf_counter()
     sims = []
     for k, s in enumerate(settings):
-        unsupported = {"viscous_damping": s.viscous_damping != 0.0, "final_relax_steps": s.final_relax_steps is not None,
-                       "jamming_requires_relaxed": not s.jamming_requires_relaxed}
-        for key, used in unsupported.items():
-            if used:
-                raise fail(f"settings_list[{k}].{key}", getattr(s, key), "not implemented on the cuda backend")
+        check_settings_on("cuda", s, f"settings_list[{k}]")
     for p, m, s in zip(packings, models, settings):
         start = m.with_mu(0.0) if s.protocol == "frictionless-until-jamming" else m
         sims.append(Simulation(p, start, s.dt, skin=s.skin))
@@ -460,18 +457,11 @@ def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT
 
 
 def _result(batch: DeviceBatch, b: int, model: HertzMindlin, settings: CompressSettings, state, elapsed: float):
-    """A CompressionResult assembled by protocols.Compressor from the device log (same summary code as the CPU)."""
-    c = Compressor(None, model, settings)
-    c.sim = batch.sims[b]
-    c.log = {name: [row[name] for row in batch.logs[b]] for name in batch.logs[b][0]}
-    c.cycle = int(state[K.I_CYCLE])
-    c.settle_iterations = int(state[K.I_SETTLE_ITER])
-    c.elapsed = elapsed
-    c.jammed = bool(state[K.I_JAMMED])
+    """A CompressionResult from the device log, with the CPU's summary function (protocols.protocol_summary)."""
+    sim = batch.sims[b]
+    log = {name: [row[name] for row in batch.logs[b]] for name in LOG_FIELDS}
     jam_rows = [row for row in batch.logs[b] if row["jammed"]]
-    if jam_rows:
-        row = jam_rows[0]
-        c.jamming = {"packing_fraction": row["packing_fraction"], "cycle": row["cycle"], "pressure": row["pressure"],
-                     "z_mechanical": row["z_mechanical"]}
-    c.phase = "done"
-    return c._result()
+    summary = protocol_summary(settings, log, cycles=int(state[K.I_CYCLE]), settle_iterations=int(state[K.I_SETTLE_ITER]),
+                               wall_time_s=elapsed, jamming=jamming_record(jam_rows[0]) if jam_rows else {},
+                               velocities=sim.velocities, omegas=sim.omegas)
+    return compression_result(sim.packing, model, settings, log, summary)
