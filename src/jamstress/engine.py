@@ -16,7 +16,8 @@ from numba import prange
 
 from ._jit import njit_variant
 from .contact_law import pair_law_cpu
-from .neighbors import (_min_image, build_pairs, build_pairs_serial, rebuild_threshold,  # noqa: F401
+from .geometry import min_image as _min_image
+from .neighbors import (build_pairs, build_pairs_serial, rebuild_threshold,  # noqa: F401
                         transfer_history, transfer_history_serial, transpose_pairs, wrap_positions)
 
 

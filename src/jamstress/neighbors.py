@@ -18,15 +18,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import njit_variant
-
-
-@numba.njit(cache=True)
-def _min_image(d, length):
-    if d > 0.5 * length:
-        return d - length
-    if d < -0.5 * length:
-        return d + length
-    return d
+from .geometry import min_image as _min_image
 
 
 @numba.njit(cache=True)

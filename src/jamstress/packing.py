@@ -16,6 +16,7 @@ import numba
 import numpy as np
 
 from .errors import fail
+from .geometry import min_image
 
 CONVENTIONS = ("disk", "sphere")
 INERTIA_FACTOR = {"disk": 0.5, "sphere": 0.4}
@@ -393,8 +394,8 @@ def _rsa_place(positions, radii, order, placed, trial, box, ncell, head, nxt):
                 while q >= 0:
                     dx = x - positions[q, 0]
                     dy = y - positions[q, 1]
-                    dx -= lx * np.rint(dx / lx)
-                    dy -= ly * np.rint(dy / ly)
+                    dx = min_image(dx, lx)
+                    dy = min_image(dy, ly)
                     s = radii[p] + radii[q]
                     if dx * dx + dy * dy <= s * s:
                         ok = False

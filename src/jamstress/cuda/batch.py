@@ -19,6 +19,7 @@ from numba import config, cuda
 
 from .. import engine
 from ..errors import JamstressError, fail
+from ..geometry import minimum_image
 from ..model import HertzMindlin
 from ..packing import Packing
 from ..protocols import (LOG_FIELDS, CompressSettings, CompressionResult, check_settings_on, compression_result,
@@ -400,9 +401,7 @@ class DeviceBatch:
 def _touching(sim: Simulation) -> np.ndarray:
     """Touch flag of each listed pair at the current positions (the contact law's own test)."""
     rows = np.repeat(np.arange(sim.positions.shape[0]), np.diff(sim._row_start))
-    d = sim.positions[rows] - sim.positions[sim._partner]
-    half = 0.5 * sim.box
-    d = np.where(d > half, d - sim.box, np.where(d < -half, d + sim.box, d))
+    d = minimum_image(sim.positions[rows] - sim.positions[sim._partner], sim.box)
     radsum = sim.radii[rows] + sim.radii[sim._partner]
     return d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] < radsum * radsum
 

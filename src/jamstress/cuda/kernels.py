@@ -28,7 +28,8 @@ import math
 from numba import config, cuda, float64
 
 from ..contact_law import hertz_mindlin_pair
-from ..neighbors import _min_image, rebuild_threshold, wrap_coordinate
+from ..geometry import min_image as _min_image
+from ..neighbors import rebuild_threshold, wrap_coordinate
 
 # threads per block; every block holds particles of one system. The simulator runs each thread
 # as a Python thread, so it gets small blocks (results do not depend on the block size except

@@ -22,6 +22,7 @@ import h5py
 import numpy as np
 
 from ..errors import JamstressError
+from ..geometry import minimum_image
 from ..packing import Contacts, Packing, WallContacts
 from ._files import atomic_texts, existing_file, file_error
 
@@ -354,7 +355,7 @@ def write_experiment_csv(packing: Packing, particles, contacts, *, length_unit: 
     d = packing.positions[c.j] - packing.positions[c.i]
     if packing.periodic:
         box = np.array(packing.box)
-        d -= box * np.rint(d / box)
+        d = minimum_image(d, box)
     crow = ["id1,id2," + ("fn,ft" if forces == "fn_ft" else "fx,fy") + ",cx,cy"]
     for m in range(len(c)):
         f = c.force[m]
@@ -464,7 +465,7 @@ def write_experiment_h5(packing: Packing, path, *, length_unit: str = "small dia
     d = packing.positions[c.j] - packing.positions[c.i]
     if packing.periodic:
         box = np.array(packing.box)
-        d -= box * np.rint(d / box)
+        d = minimum_image(d, box)
     pts = packing.positions[c.i] + packing.radii[c.i, None] * d / np.hypot(d[:, 0], d[:, 1])[:, None] if len(c) else np.zeros((0, 2))
     with atomic_h5(path) as f:
         f.attrs["kind"] = "experiment"
@@ -638,7 +639,7 @@ def force_balance(packing: Packing) -> ForceBalance:
         d = packing.positions[c.i] - packing.positions[c.j]
         if packing.periodic:
             box = np.array(packing.box)
-            d -= box * np.rint(d / box)
+            d = minimum_image(d, box)
         u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
         f = c.force
         mag = np.hypot(f[:, 0], f[:, 1])

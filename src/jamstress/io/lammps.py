@@ -40,6 +40,7 @@ import h5py
 import numpy as np
 
 from ..errors import JamstressError
+from ..geometry import minimum_image
 from ..model import HertzMindlin
 from ..packing import Contacts, Packing, default_masses
 from ._files import atomic_texts, existing_file, file_error
@@ -533,7 +534,7 @@ def _contacts_from_pairs(frame: DumpFrame, pair_columns, ids, positions, radii, 
         raise file_error(frame.path, frame.line_of(same[0]), "patom1 equals patom2")
     d = positions[i] - positions[j]
     if periodic:
-        d -= box * np.rint(d / box)
+        d = minimum_image(d, box)
     r = np.hypot(d[:, 0], d[:, 1])
     fx, fy = _pair_column(frame, names, "fx"), _pair_column(frame, names, "fy")
     if fx is None:
@@ -583,7 +584,7 @@ def _reconstruct_springs(model: HertzMindlin, i, j, force, positions, velocities
         return np.zeros((len(i), 2))
     d = positions[i] - positions[j]
     if periodic:
-        d -= box * np.rint(d / box)
+        d = minimum_image(d, box)
     r = np.hypot(d[:, 0], d[:, 1])
     nrm = d / r[:, None]
     fnorm = np.sum(force * nrm, axis=1)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import fail
+from ..geometry import minimum_image
 
 
 @dataclass(frozen=True)
@@ -62,12 +63,6 @@ class ContactGeometry:
 
     def __len__(self) -> int:
         return int(self.i.shape[0])
-
-
-def minimum_image(d: np.ndarray, box) -> np.ndarray:
-    """Wrap difference vectors (..., 2) into (−L/2, L/2] per axis."""
-    L = np.asarray(box, dtype=np.float64)
-    return d - L * np.ceil(d / L - 0.5)
 
 
 def _box(packing) -> tuple:
