@@ -13,11 +13,12 @@ from ._checks import (BalanceCheck, DecompositionCheck, balance_residual, decomp
 from ._fit import Exponent, FitResult, fit_eta, fit_exponent, fit_nu
 from ._fourier import (fourier_pressure, fourier_stress, fourier_stress_at, fourier_torque,
                        gauss_legendre_error_bound, node_count, nufft_plan_info, wavevectors)
-from ._geometry import (ContactGeometry, box_stress, contact_geometry, minimum_image, net_forces,
-                        net_torques, pressure)
+from ..geometry import minimum_image
+from ._circles import chord_fractions, circle_averages, window
+from ._geometry import ContactGeometry, box_stress, contact_geometry, net_forces, net_torques, pressure
 from ._spectra import (CrossSpectrum, Isotropy, Spectrum, cross_spectrum, density_fields,
                        pressure_spectrum, spectrum_isotropy, torque_spectrum)
-from ._variance import Variance, chord_fractions, circle_averages, pressure_variance, torque_variance, window
+from ._variance import Variance, pressure_variance, torque_variance
 from ._walled import (DEFAULT_MARGIN_DIAMETERS, Region, analysis_region, split_segments, window_1d,
                       windowed_fields)
 from . import synthetic

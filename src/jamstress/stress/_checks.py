@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import finufft
 import numpy as np
 
 from ._fourier import _check_tol, _finufft_eps, _modes, fourier_stress
@@ -49,8 +50,6 @@ class DecompositionCheck:
 
 def particle_transform(packing, strengths, n_max, tol: float = 1e-10) -> np.ndarray:
     """Σ_i s_i e^{−ik·x_i} on the grid (ntr, Ny, Nx) by finufft type 1 (point sources at centres)."""
-    import finufft
-
     nx, ny = _modes(n_max)
     lx, ly = (float(v) for v in packing.box)
     x = np.asarray(packing.positions, dtype=np.float64)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 
+import finufft
 import numba
 import numpy as np
 
@@ -148,7 +149,6 @@ def _direct_sum(g: ContactGeometry, weights: np.ndarray, nxs: np.ndarray, nys: n
 
 def _nufft_sum(g: ContactGeometry, weights: np.ndarray, n_max, tol: float) -> tuple[np.ndarray, int]:
     """Σ_c w_c e^{−ik·m_c} sinc(k·r_c/2) on the full grid via finufft type 1; ((ntr, Ny, Nx), q)."""
-    import finufft
 
     nx, ny = _modes(n_max)
     lx, ly = g.box

@@ -26,8 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import fail
-from ._fourier import hardy_sum, wavevectors, _phi
-from ._geometry import _periodic
+from ._densities import CONTACT_WEIGHTS, density_fields, half_plane, packing_list
+from ._fourier import _modes
+from ._geometry import _geometry
+from ._walled import analysis_region, windowed_fields
 
 
 @dataclass(frozen=True)
@@ -94,47 +96,17 @@ class Isotropy:
     dof: np.ndarray
 
 
-def _as_list(packings) -> list:
-    if hasattr(packings, "contacts") or hasattr(packings, "midpoint"):
-        return [packings]
-    out = list(packings)
-    if not out:
-        raise fail("packings", "[]", "an empty ensemble; give at least one packing")
-    return out
-
-
-_WEIGHTS = {
-    # name: (weights from geometry, prefactor): X_k = prefactor/A Σ_c w_c e^{−ik·m} sinc
-    "pressure": (lambda g: np.einsum("ma,ma->m", g.force, g.r), 0.5),
-    "torque": (lambda g: g.force[:, 0] * g.r[:, 1] - g.force[:, 1] * g.r[:, 0], -0.5),
-}
-
-
-def density_fields(packing, n_max, quantities=("pressure", "torque"), tol: float = 1e-10, phi_hat=None):
-    """(kx, ky, {name: X_k grid}) for the named densities in one NUFFT (shared nodes)."""
-    g = _periodic(packing, "a Fourier spectrum")
-    kx, ky = wavevectors(g.box, n_max)
-    w = np.stack([_WEIGHTS[q][0](g) for q in quantities])
-    grids = hardy_sum(g, w, n_max, tol)
-    phi = _phi(phi_hat, kx, ky)
-    return kx, ky, {q: (phi * _WEIGHTS[q][1] / g.area) * grids[t] for t, q in enumerate(quantities)}, g
-
-
 def _sample_fields(p, n_max, quantities, tol, phi_hat, margin, window, taper) -> dict:
     """Normalised amplitudes Y_q (S = |Y|², cross = Re Y_P Y_τ*) of one sample, periodic or walled.
 
     Returns dict(kx, ky, Y, size (the box or the analysis region), factor (single-sample error
     factor), walled (bool), info (window info or None))."""
-    from ._geometry import _geometry
-
     g = _geometry(p)
     if g.periodic:
         kx, ky, X, g = density_fields(g, n_max, quantities, tol, phi_hat)
         rt = np.sqrt(g.area)
         return {"kx": kx, "ky": ky, "Y": {q: rt * v for q, v in X.items()}, "size": g.box, "factor": 1.0,
                 "walled": False, "info": None}
-    from ._walled import analysis_region, windowed_fields
-
     region = analysis_region(p, margin)
     kx, ky, Y, info = windowed_fields(g, quantities, region, n_max, tol, window, taper, phi_hat)
     return {"kx": kx, "ky": ky, "Y": Y, "size": region.size, "factor": info["error_factor"], "walled": True,
@@ -144,12 +116,6 @@ def _sample_fields(p, n_max, quantities, tol, phi_hat, margin, window, taper) ->
 def _kmag(kx, ky):
     KX, KY = np.meshgrid(kx, ky)
     return KX, KY, np.hypot(KX, KY)
-
-
-def _half_plane(nx_max, ny_max):
-    """Mask (Ny, Nx) picking one of each ±k pair (k ≠ 0): n_y > 0, or n_y = 0 and n_x > 0."""
-    NX, NY = np.meshgrid(np.arange(-nx_max, nx_max + 1), np.arange(-ny_max, ny_max + 1))
-    return (NY > 0) | ((NY == 0) & (NX > 0))
 
 
 def _default_edges(boxes, n_max_list, n_bins, k_range):
@@ -221,14 +187,12 @@ def _binned(samples, edges, quantity, want_map, extra_mask=None):
 
 def _spectra(packings, quantities, n_bins, n_max, tol, k_range, phi_hat, maps, margin=None, window="tukey",
              taper=0.5):
-    plist = _as_list(packings)
+    plist = packing_list(packings)
     need = tuple(q for q in ("pressure", "torque") if q in quantities or "cross" in quantities)
     fields = [_sample_fields(p, n_max, need, tol, phi_hat, margin, window, taper) for p in plist]
-    from ._fourier import _modes
-
     nm = _modes(n_max)
     edges = _default_edges([f["size"] for f in fields], [nm] * len(fields), n_bins, k_range)
-    half = _half_plane(*nm)
+    half = half_plane(*nm)
     walled = [f for f in fields if f["walled"]]
     frame = "walled" if walled and len(walled) == len(fields) else ("mixed" if walled else "periodic")
     extra = {"frame": frame, "window": walled[0]["info"]["window"] if walled else None,
@@ -291,18 +255,16 @@ def spectrum_isotropy(packings, n_bins: int = 8, n_angles: int = 8, n_max=64, to
 
     Walled frames: windowed amplitudes on the region grid (as ``pressure_spectrum``); the sector
     errors of a single sample then carry the window's error factor."""
-    if quantity not in _WEIGHTS:
-        raise fail("quantity", quantity, f"expected one of {tuple(_WEIGHTS)}")
+    if quantity not in CONTACT_WEIGHTS:
+        raise fail("quantity", quantity, f"expected one of {tuple(CONTACT_WEIGHTS)}")
     if not (isinstance(n_angles, (int, np.integer)) and n_angles >= 2):
         raise fail("n_angles", n_angles, "must be an integer >= 2")
-    plist = _as_list(packings)
-    from ._fourier import _modes
-
+    plist = packing_list(packings)
     nm = _modes(n_max)
     fields = [_sample_fields(p, n_max, (quantity,), tol, None, margin, window, taper) for p in plist]
     edges = _default_edges([f["size"] for f in fields], [nm] * len(fields), n_bins, k_range)
     th_edges = np.linspace(0.0, np.pi, n_angles + 1)
-    half = _half_plane(*nm)
+    half = half_plane(*nm)
     cols = []
     for a in range(n_angles):
         lo, hi = th_edges[a], th_edges[a + 1]

@@ -37,14 +37,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
-from scipy.special import j1
 
 from ..errors import fail
+from ._circles import circle_averages, circle_sums, window
+from ._densities import CONTACT_WEIGHTS, density_fields, half_plane, packing_list
 from ._fourier import _modes
-from ._geometry import _geometry, _periodic, minimum_image
-from ._spectra import _WEIGHTS, _as_list, _half_plane, density_fields
-from ._walled import analysis_region, circle_averages_walled, region_circle_centres
+from ._geometry import _geometry
+from ._walled import analysis_region, region_circle_centres
 
 METHODS = ("fourier", "circles")
 
@@ -81,15 +80,6 @@ class Variance:
         return (c.sum(axis=0) - c) / rest - ((o.sum(axis=0) - o) / rest) ** 2
 
 
-def window(k, R) -> np.ndarray:
-    """w_R(k) = 2 J₁(kR)/(kR), with w_R(0) = 1."""
-    x = np.asarray(k, dtype=np.float64) * R
-    out = np.ones_like(x)
-    nz = x != 0
-    out[nz] = 2.0 * j1(x[nz]) / x[nz]
-    return out
-
-
 def _radii(radii, boxes, hmax, method, regions=()):
     R = np.atleast_1d(np.asarray(radii, dtype=np.float64))
     if R.ndim != 1 or R.size == 0:
@@ -109,65 +99,6 @@ def _radii(radii, boxes, hmax, method, regions=()):
         extra = f" minus half the longest contact ({hmax:.3g})" if method == "circles" else ""
         raise fail("radii", float(R.max()), f"larger than half the box ({half:g}){extra}")
     return R
-
-
-def chord_fractions(d, r, R):
-    """Fraction of the segment {d + s r, s ∈ [−½, ½]} inside the circle |x| < R (centre at 0).
-
-    d (P, 2) midpoint minus centre (minimum image), r (P, 2) segment vectors. Solves
-    |d + s r|² = R² for s and clips the root interval to [−½, ½].
-    """
-    a = np.einsum("pa,pa->p", r, r)
-    b = np.einsum("pa,pa->p", r, d)
-    c = np.einsum("pa,pa->p", d, d) - R * R
-    disc = b * b - a * c
-    ok = disc > 0
-    sq = np.sqrt(np.where(ok, disc, 0.0))
-    lo = np.maximum((-b - sq) / a, -0.5)
-    hi = np.minimum((-b + sq) / a, 0.5)
-    return np.where(ok, np.maximum(hi - lo, 0.0), 0.0)
-
-
-def circle_averages(packing, R: float, centres, quantity: str = "pressure", chunk: int = 2_000_000):
-    """Exact circle averages X(R; c) at the given centres (C, 2) of one periodic packing."""
-    g = _periodic(packing, "the circle estimator")
-    wfun, pref = _WEIGHTS[quantity]
-    w = wfun(g)
-    return circle_sums(g, R, centres, w, pref, box=np.asarray(g.box), chunk=chunk)
-
-
-def circle_sums(g, R: float, centres, weights, prefactor, *, box=None, chunk: int = 2_000_000):
-    """prefactor/(πR²) Σ_c weights_c · (chord fraction of segment c inside each circle), centres (C, 2).
-
-    ``box`` (Lx, Ly): periodic distances (midpoints and centres wrapped); None: plain distances
-    (walled frames).
-    """
-    centres = np.atleast_2d(np.asarray(centres, dtype=np.float64))
-    mid = g.midpoint
-    if box is not None:
-        mid = np.mod(mid, box)
-        mid[mid >= box] = 0.0
-        centres = np.mod(centres, box)
-        centres[centres >= box] = 0.0
-    hmax = 0.5 * float(g.length.max())
-    tree = cKDTree(mid, boxsize=box)
-    out = np.zeros(centres.shape[0])
-    # process centres in blocks sized so that the pair list stays below ``chunk``
-    per = max(1, int(np.pi * (R + hmax) ** 2 * len(g) / g.area) + 1)
-    step = max(1, chunk // per)
-    for s in range(0, centres.shape[0], step):
-        lists = tree.query_ball_point(centres[s:s + step], R + hmax)
-        lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
-        if lens.sum() == 0:
-            continue
-        idx = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists if len(x)])
-        who = np.repeat(np.arange(len(lists)), lens)
-        d = mid[idx] - centres[s:s + step][who]
-        if box is not None:
-            d = minimum_image(d, box)
-        f = chord_fractions(d, g.r[idx], R)
-        out[s:s + step] = np.bincount(who, f * weights[idx], minlength=len(lists))
-    return prefactor / (np.pi * R * R) * out
 
 
 def _fourier_variance(plist, R, quantity, n_max, tol):
@@ -190,7 +121,7 @@ def _fourier_variance(plist, R, quantity, n_max, tol):
         x0.append(X[zero].real)
         power_nz = power.copy()
         power_nz[zero] = 0.0
-        half = _half_plane(nx, ny)
+        half = half_plane(nx, ny)
         v = np.empty(R.size)
         mv = np.empty(R.size)
         kcut = 2 * np.pi * min(nx / g.box[0], ny / g.box[1])
@@ -234,8 +165,8 @@ def _circle_variance(plist, R, quantity, n_circles, seed, regions=None):
                 vals[s, t] = circle_averages(g, r, centres, quantity)
             else:
                 centres = region_circle_centres(regions[s], r, n_circles, rng)
-                wfun, pref = _WEIGHTS[quantity]
-                vals[s, t] = circle_averages_walled(g, r, centres, wfun(g), pref)
+                wfun, pref = CONTACT_WEIGHTS[quantity]
+                vals[s, t] = circle_sums(g, r, centres, wfun(g), pref)  # plain distances inside the region
     mean = vals.mean(axis=(0, 2))
     dev2 = (vals - mean[None, :, None]) ** 2
     contrib = dev2.mean(axis=2)  # (S, nR)
@@ -255,7 +186,7 @@ def _circle_variance(plist, R, quantity, n_circles, seed, regions=None):
 def _variance(packings, radii, quantity, method, n_max, tol, n_circles, seed, integrated, margin=None):
     if method not in METHODS:
         raise fail("method", method, f"expected one of {METHODS}")
-    raw = _as_list(packings)
+    raw = packing_list(packings)
     plist = [_geometry(p) for p in raw]
     if method == "fourier" and not all(g.periodic for g in plist):
         raise fail("packing.periodic", False, "method='fourier' needs a periodic packing; use method='circles' for walled frames")

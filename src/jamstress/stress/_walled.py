@@ -44,8 +44,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import finufft
+
 from ..errors import fail
-from ._fourier import _check_tol, _finufft_eps, _modes, node_count
+from ._densities import CONTACT_WEIGHTS
+from ._fourier import _check_tol, _finufft_eps, _modes, _phi, node_count
 
 DEFAULT_MARGIN_DIAMETERS = 2.0
 WINDOWS = ("tukey", "hann", "none")
@@ -216,8 +219,6 @@ def windowed_sums(g, weights, region: Region, n_max, tol: float = 1e-10, window:
     """Σ_c w_c ∫ W(p) e^{−ik·(p − r₀)} ds over the region's pieces of every segment, on the region
     grid k = 2π(n_x/w, n_y/h); (ntr, Ny, Nx) complex, and the transform Ŵ(k) (Ny, Nx) of the
     window, ∫ W e^{−ik·(r − r₀)} d²r, for removing the mean. Segment parameter s ∈ [0, 1]."""
-    import finufft
-
     kind, taper = _window_spec(window, taper)
     tol = _check_tol(tol)
     nx, ny = _modes(n_max)
@@ -261,12 +262,9 @@ def windowed_fields(g, quantities, region: Region, n_max, tol=1e-10, window="tuk
     removal of the mean (1 for k off the window's own modes; Hann at n = (±1, 0): 0.58). Returns (kx, ky, {q: Y}, info) with info the
     window kind/taper, ∫W², the error factor and the node count.
     """
-    from ._fourier import _phi
-    from ._spectra import _WEIGHTS
-
     kind, tp = _window_spec(window, taper)
     nx, ny = _modes(n_max)
-    w = np.stack([_WEIGHTS[q][0](g) for q in quantities])
+    w = np.stack([CONTACT_WEIGHTS[q][0](g) for q in quantities])
     F, What, q = windowed_sums(g, w, region, n_max, tol, window, taper)
     _, m2, _ = window_moments(kind, tp)
     U = m2 * m2 * region.area
@@ -282,7 +280,7 @@ def windowed_fields(g, quantities, region: Region, n_max, tol=1e-10, window="tuk
     kx = 2 * np.pi / region.width * np.arange(-nx, nx + 1)
     ky = 2 * np.pi / region.height * np.arange(-ny, ny + 1)
     phi = _phi(phi_hat, kx, ky)
-    out = {qn: phi * _WEIGHTS[qn][1] * F[t] / np.sqrt(U) for t, qn in enumerate(quantities)}
+    out = {qn: phi * CONTACT_WEIGHTS[qn][1] * F[t] / np.sqrt(U) for t, qn in enumerate(quantities)}
     info = {"window": kind if kind == "none" else ("hann" if tp == 1.0 else "tukey"), "taper": tp, "integral_w2": U,
             "error_factor": mode_error_factor(kind, tp), "nodes_per_piece": q, "region": region.as_tuple()}
     return kx, ky, out, info
@@ -294,10 +292,3 @@ def region_circle_centres(region: Region, R: float, n: int, rng) -> np.ndarray:
     lo = region.origin + R
     span = np.array(region.size) - 2 * R
     return lo + rng.random((n, 2)) * span
-
-
-def circle_averages_walled(g, R: float, centres, weights, prefactor, chunk: int = 2_000_000):
-    """Exact circle averages on a walled frame: plain (non-periodic) distances to segment midpoints."""
-    from ._variance import circle_sums
-
-    return circle_sums(g, R, centres, weights, prefactor, chunk=chunk)

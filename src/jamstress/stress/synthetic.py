@@ -17,18 +17,13 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from ..errors import fail
-from ._geometry import minimum_image
+from ..geometry import minimum_image
+from ..packing import Contacts, Packing
+from ._geometry import contact_geometry
 
 
 def _make_packing(box, positions, radii, i, j, force):
-    """A ``jamstress.Packing`` (or a light stand-in if the engine module cannot be imported)."""
-    try:
-        from ..packing import Contacts, Packing
-    except ImportError:  # pragma: no cover - the engine is part of the package
-        from types import SimpleNamespace
-
-        return SimpleNamespace(box=tuple(box), positions=np.mod(positions, box), radii=radii,
-                               contacts=SimpleNamespace(i=i, j=j, force=force))
+    """A ``jamstress.Packing`` with these contacts (forces on i from j)."""
     return Packing(box=tuple(float(b) for b in box), positions=positions, radii=radii,
                    contacts=Contacts(i=i, j=j, force=force))
 
@@ -81,8 +76,6 @@ def balance_forces(packing, *, torque: bool = False, iterations: int = 4):
     Orthogonal projection f ← f − Bᵀ(BBᵀ)⁺Bf onto the null space of the equilibrium matrix B,
     done by LSQR with iterative refinement; the result balances to ≈ 1e-12 of the force scale.
     """
-    from ._geometry import contact_geometry
-
     g = contact_geometry(packing)
     n = g.n_particles
     B = _equilibrium_matrix(g.i, g.j, g.r, n, torque)
@@ -135,9 +128,6 @@ def walled_crop(packing, origin=(0.0, 0.0), size=None):
     by the frame edges are dropped and no wall contacts are added. Inside the frame, away from its
     edges, the stress field is the periodic packing's.
     """
-    from ..packing import Contacts, Packing
-    from ._geometry import contact_geometry
-
     g = contact_geometry(packing)
     L = np.asarray(g.box)
     size = L if size is None else np.asarray(size, dtype=np.float64)
