@@ -1,6 +1,6 @@
 """jamstress: protocol-controlled DEM compression of frictional disks and their stress correlations."""
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 from .errors import JamstressError
 from .model import HertzMindlin

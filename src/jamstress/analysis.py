@@ -129,7 +129,8 @@ def analyze(inputs, output, *, n_max: int = DEFAULTS["n_max"], radii=None, n_bin
             n_circles: int = DEFAULTS["n_circles"], check_n_max: int = DEFAULTS["check_n_max"],
             seed: int = DEFAULTS["seed"]) -> Path:
     """Analyse an ensemble of packing files into one HDF5 file (see module doc); returns ``output``."""
-    from . import __version__, stress as st
+    from . import stress as st
+    from ._version import __version__
     from .h5 import atomic_h5
 
     paths, packings = _load(inputs)

@@ -11,6 +11,7 @@ which differs by at most one rounding).
 import math
 
 import numba
+import numpy as np
 
 LEVER_SEED = 0  # |r_ij|/2 for both disks (exact angular momentum; the seed paper's τ_ij)
 LEVER_LAMMPS = 1  # R_i and R_j
@@ -98,3 +99,35 @@ def hertz_mindlin_pair(dx, dy, dvx, dvy, wi, wj, ri, rj, mi, mj, sx, sy,
 
 
 pair_law_cpu = numba.njit(cache=True)(hertz_mindlin_pair)
+
+
+def spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, kt, gamma_t, lever):
+    """The tangential spring ξ (seen from i) for which the law above gives ``force``: its inverse in ξ.
+
+    d (M, 2) x_i − x_j (minimum image), dv (M, 2) v_i − v_j, wi, wj (M,) ω_z, ri, rj, mi, mj (M,)
+    radii and masses, force (M, 2) the force on i; kt, gamma_t and ``lever`` (LEVER_*) as in
+    ``hertz_mindlin_pair``. From F_t = −√(δR*)(k_t ξ + m_eff γ_t v_tr), with the slip velocity v_tr
+    of the same lever arms, ξ = −(F_t/√(δR*) + m_eff γ_t v_tr)/k_t, projected on the tangent plane.
+    Exact for sliding contacts too (the Coulomb cap rescales ξ and F_t together). √(δR*) is taken
+    as (δ R_i) R_j/(R_i + R_j), LAMMPS' rounding; pairs with δ ≤ 0 get ξ = 0. Needs kt > 0.
+    """
+    r = np.hypot(d[:, 0], d[:, 1])
+    nrm = d / r[:, None]
+    ft = force - np.sum(force * nrm, axis=1)[:, None] * nrm
+    delta = np.maximum(ri + rj - r, 0.0)
+    root = np.sqrt(delta * ri * rj / (ri + rj))
+    vt = dv - (np.sum(dv * d, axis=1) / (r * r))[:, None] * d
+    if lever == LEVER_SEED:
+        arm_i = arm_j = 0.5 * r
+    elif lever == LEVER_LAMMPS:
+        arm_i, arm_j = ri, rj
+    else:
+        arm_i, arm_j = ri - 0.5 * delta, rj - 0.5 * delta
+    wr = (arm_i * wi + arm_j * wj) / r
+    vtr = np.stack([vt[:, 0] + d[:, 1] * wr, vt[:, 1] - d[:, 0] * wr], axis=1)
+    meff = mi * mj / (mi + mj)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xi = -(ft / root[:, None] + meff[:, None] * gamma_t * vtr) / kt
+    xi[root == 0] = 0.0
+    xi -= (np.sum(xi * d, axis=1) / (r * r))[:, None] * d
+    return xi

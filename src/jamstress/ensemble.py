@@ -35,6 +35,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import backends
+from ._version import __version__
 from .config import ModelConfig, PackingConfig, one_line
 from .errors import JamstressError, fail
 from .protocols import CompressSettings, check_settings_on
@@ -205,8 +206,6 @@ class Manifest:
             if self.data.get("version") != MANIFEST_VERSION:
                 raise fail(f"{self.path}: version", self.data.get("version"), f"expected {MANIFEST_VERSION}")
         else:
-            from . import __version__
-
             self.data = {"version": MANIFEST_VERSION, "jamstress_version": __version__, "ensembles": {},
                          "samples": {}}
 

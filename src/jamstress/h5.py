@@ -16,6 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ._version import __version__
 from .errors import JamstressError
 from .model import HertzMindlin
 from .packing import Contacts, Packing, WallContacts
@@ -28,8 +29,6 @@ WALL_FIELDS = ("i", "point", "force")
 
 
 def _version() -> str:
-    from . import __version__
-
     return __version__
 
 

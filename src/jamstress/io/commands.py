@@ -10,7 +10,8 @@ from pathlib import Path
 
 from ..errors import JamstressError
 from ..model import HertzMindlin
-from .experiment import force_balance, read_experiment, read_pegs
+from ..stress import force_balance
+from .experiment import read_experiment, read_pegs
 from .lammps import lammps_input_snippet, read_lammps, write_lammps_data
 from ._files import atomic_texts
 

@@ -23,11 +23,12 @@ import numpy as np
 
 from ..errors import JamstressError
 from ..geometry import minimum_image
+from ..h5 import atomic_h5
 from ..packing import Contacts, Packing, WallContacts
 from ._files import atomic_texts, existing_file, file_error
 
 __all__ = ["read_experiment", "read_experiment_csv", "read_experiment_h5", "write_experiment_csv",
-           "write_experiment_h5", "read_pegs", "force_balance", "ForceBalance", "SCHEMA_VERSION"]
+           "write_experiment_h5", "read_pegs", "SCHEMA_VERSION"]
 
 SCHEMA_VERSION = 1
 WALL = -1
@@ -458,8 +459,6 @@ def read_experiment_h5(path, *, length_scale: float | None = None) -> Packing:
 def write_experiment_h5(packing: Packing, path, *, length_unit: str = "small diameter", force_unit: str = "",
                         scale: float = 1.0) -> Path:
     """The HDF5 form of the schema (fx, fy forces and contact points), written atomically."""
-    from ..h5 import atomic_h5
-
     s = float(scale)
     c, w = packing.contacts, packing.wall_contacts
     d = packing.positions[c.j] - packing.positions[c.i]
@@ -597,64 +596,3 @@ def read_pegs(path, *, variable: str = "particle", pixels_per_unit: float | None
                meta={"source": "pegs", "pegs_file": str(path), "length_unit": "px", "force_unit": force_unit,
                      "alpha_sign": float(alpha_sign)})
     return _assemble(raw)
-
-
-# ---------------------------------------------------------------------------------------------
-# force balance
-# ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ForceBalance:
-    """Per-particle mechanical balance of a packing's contact (and wall) forces.
-
-    net_force  : (N, 2) Σ of the forces on each particle
-    net_torque : (N,) Σ (p − x_i) × F, contact points p on the particle surface along the branch
-                 (r_i from the centre) or the given wall contact point
-    force_scale: (N,) Σ |F| over the particle's contacts
-    relative   : (N,) |net_force| / force_scale (NaN for particles without contacts)
-    """
-
-    net_force: np.ndarray
-    net_torque: np.ndarray
-    force_scale: np.ndarray
-    relative: np.ndarray
-
-    def summary(self) -> dict:
-        rel = self.relative[np.isfinite(self.relative)]
-        if rel.size == 0:
-            return {"particles_with_contacts": 0}
-        return {"particles_with_contacts": int(rel.size), "median_relative": float(np.median(rel)),
-                "max_relative": float(rel.max()), "mean_relative": float(rel.mean())}
-
-
-def force_balance(packing: Packing) -> ForceBalance:
-    """Net force and torque on every particle from its contacts (experiments are never exactly balanced)."""
-    n = packing.n
-    c, w = packing.contacts, packing.wall_contacts
-    net = np.zeros((n, 2))
-    torque = np.zeros(n)
-    scale = np.zeros(n)
-    if len(c):
-        d = packing.positions[c.i] - packing.positions[c.j]
-        if packing.periodic:
-            box = np.array(packing.box)
-            d = minimum_image(d, box)
-        u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
-        f = c.force
-        mag = np.hypot(f[:, 0], f[:, 1])
-        np.add.at(net, c.i, f)
-        np.add.at(net, c.j, -f)
-        np.add.at(scale, c.i, mag)
-        np.add.at(scale, c.j, mag)
-        cross = u[:, 0] * f[:, 1] - u[:, 1] * f[:, 0]
-        np.add.at(torque, c.i, -packing.radii[c.i] * cross)  # lever −r_i û, force F
-        np.add.at(torque, c.j, -packing.radii[c.j] * cross)  # lever +r_j û, force −F
-    if len(w):
-        lever = w.point - packing.positions[w.i]
-        np.add.at(net, w.i, w.force)
-        np.add.at(scale, w.i, np.hypot(w.force[:, 0], w.force[:, 1]))
-        np.add.at(torque, w.i, lever[:, 0] * w.force[:, 1] - lever[:, 1] * w.force[:, 0])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel = np.where(scale > 0, np.hypot(net[:, 0], net[:, 1]) / scale, np.nan)
-    return ForceBalance(net_force=net, net_torque=torque, force_scale=scale, relative=rel)

@@ -8,7 +8,7 @@ Every function takes a packing duck-typed as ``box``, ``positions``, ``radii`` a
 (``i``, ``j``, ``force`` on i from j), or a ``ContactGeometry`` made from one.
 """
 
-from ._checks import (BalanceCheck, DecompositionCheck, balance_residual, decomposition,
+from ._checks import (BalanceCheck, DecompositionCheck, ForceBalance, balance_residual, decomposition, force_balance,
                       decomposition_residual, particle_transform)
 from ._fit import Exponent, FitResult, fit_eta, fit_exponent, fit_nu
 from ._fourier import (fourier_pressure, fourier_stress, fourier_stress_at, fourier_torque,
@@ -24,7 +24,7 @@ from ._walled import (DEFAULT_MARGIN_DIAMETERS, Region, analysis_region, split_s
 from . import synthetic
 
 __all__ = [
-    "BalanceCheck", "ContactGeometry", "DEFAULT_MARGIN_DIAMETERS", "Region", "analysis_region",
+    "BalanceCheck", "ContactGeometry", "ForceBalance", "force_balance", "DEFAULT_MARGIN_DIAMETERS", "Region", "analysis_region",
     "split_segments", "window_1d", "windowed_fields", "CrossSpectrum", "DecompositionCheck", "Exponent", "FitResult",
     "Isotropy", "Spectrum", "Variance", "balance_residual", "box_stress", "chord_fractions",
     "circle_averages", "contact_geometry", "cross_spectrum", "decomposition", "decomposition_residual",

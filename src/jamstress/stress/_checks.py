@@ -15,7 +15,7 @@ import finufft
 import numpy as np
 
 from ._fourier import _check_tol, _finufft_eps, _modes, fourier_stress
-from ._geometry import _geometry, net_forces
+from ._geometry import _geometry, contact_geometry, net_forces
 
 
 @dataclass(frozen=True)
@@ -103,3 +103,49 @@ def decomposition_residual(packing, n_max, tol: float = 1e-10) -> DecompositionC
     nz[ny, nx] = False
     rel = float(np.max(np.abs(res[:, :, nz])) / np.max(np.abs(sigma[:, :, nz])))
     return DecompositionCheck(kx=kx, ky=ky, residual=res, relative=rel, P=P, T=T)
+
+
+@dataclass(frozen=True)
+class ForceBalance:
+    """Per-particle mechanical balance of a packing's contact (and wall) forces.
+
+    net_force  : (N, 2) Σ of the forces on each particle (``net_forces`` plus the wall forces)
+    net_torque : (N,) Σ (p − x_i) × F, contact points p on the particle surface along the branch
+                 (r_i from the centre) or the given wall contact point
+    force_scale: (N,) Σ |F| over the particle's contacts
+    relative   : (N,) |net_force| / force_scale (NaN for particles without contacts)
+    """
+
+    net_force: np.ndarray
+    net_torque: np.ndarray
+    force_scale: np.ndarray
+    relative: np.ndarray
+
+    def summary(self) -> dict:
+        rel = self.relative[np.isfinite(self.relative)]
+        if rel.size == 0:
+            return {"particles_with_contacts": 0}
+        return {"particles_with_contacts": int(rel.size), "median_relative": float(np.median(rel)),
+                "max_relative": float(rel.max()), "mean_relative": float(rel.mean())}
+
+
+def force_balance(packing) -> ForceBalance:
+    """Net force and torque on every particle from its contacts and wall contacts, with contact points
+    on the surfaces (lever arms r_i, r_j along the branch); experiments are never exactly balanced."""
+    g = contact_geometry(packing, allow_empty=True)
+    n = g.n_particles
+    radii = np.asarray(packing.radii, dtype=np.float64)
+    net = net_forces(g)
+    mag = np.hypot(g.force[:, 0], g.force[:, 1])
+    scale = np.bincount(g.i, mag, n) + np.bincount(g.j, mag, n)
+    cross = g.normal[:, 0] * g.force[:, 1] - g.normal[:, 1] * g.force[:, 0]
+    torque = -(np.bincount(g.i, radii[g.i] * cross, n) + np.bincount(g.j, radii[g.j] * cross, n))
+    w = getattr(packing, "wall_contacts", None)
+    if w is not None and len(w):
+        lever = w.point - g.positions[w.i]
+        np.add.at(net, w.i, w.force)
+        np.add.at(scale, w.i, np.hypot(w.force[:, 0], w.force[:, 1]))
+        np.add.at(torque, w.i, lever[:, 0] * w.force[:, 1] - lever[:, 1] * w.force[:, 0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(scale > 0, np.hypot(net[:, 0], net[:, 1]) / scale, np.nan)
+    return ForceBalance(net_force=net, net_torque=torque, force_scale=scale, relative=rel)

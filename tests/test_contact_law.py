@@ -1,0 +1,49 @@
+"""The spring inversion (contact_law.spring_from_force) against the forward pair law, for every lever arm."""
+
+import numpy as np
+import pytest
+
+from jamstress.contact_law import LEVER_CONTACT, LEVER_LAMMPS, LEVER_SEED, pair_law_cpu, spring_from_force
+
+KN, KT, GAMMA_N, GAMMA_T, DT = 2e5, 2e5 * 2 / 7, 40.0, 20.0, 1e-4
+
+
+def _contacts(rng, m, mu):
+    """m overlapping pairs with random velocities, spins and tangential springs; the forward law's force and spring."""
+    ri, rj = rng.uniform(0.35, 0.5, m), rng.uniform(0.35, 0.5, m)
+    mi, mj = np.pi * ri**2, np.pi * rj**2
+    angle = rng.uniform(0, 2 * np.pi, m)
+    dist = (ri + rj) * rng.uniform(0.95, 0.999, m)
+    d = dist[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    dv, wi, wj = rng.normal(size=(m, 2)), rng.normal(size=m), rng.normal(size=m)
+    tangent = np.stack([-np.sin(angle), np.cos(angle)], axis=1)
+    spring0 = rng.normal(scale=3e-3, size=m)[:, None] * tangent
+    return ri, rj, mi, mj, d, dv, wi, wj, spring0
+
+
+@pytest.mark.parametrize("lever", [LEVER_SEED, LEVER_LAMMPS, LEVER_CONTACT])
+@pytest.mark.parametrize("mu", [0.5, 0.05])
+def test_inverting_the_forward_law_gives_back_its_spring(lever, mu):
+    """With μ = 0.05 most contacts slide (Coulomb cap: spring and force rescaled together); the
+    inversion of the force the law returns is the spring it returns, to round-off, for each lever arm."""
+    rng = np.random.default_rng(lever * 10 + int(mu * 100))
+    m = 400
+    ri, rj, mi, mj, d, dv, wi, wj, spring0 = _contacts(rng, m, mu)
+    force = np.zeros((m, 2))
+    spring = np.zeros((m, 2))
+    sliding = 0
+    for k in range(m):
+        touch, fx, fy, _, _, sx, sy = pair_law_cpu(d[k, 0], d[k, 1], dv[k, 0], dv[k, 1], wi[k], wj[k], ri[k], rj[k],
+                                                   mi[k], mj[k], spring0[k, 0], spring0[k, 1], KN, KT, GAMMA_N,
+                                                   GAMMA_T, mu, lever, DT, True)
+        assert touch
+        force[k], spring[k] = (fx, fy), (sx, sy)
+        sliding += not np.allclose((sx, sy), spring0[k], rtol=1e-6, atol=0) and np.hypot(sx, sy) < np.hypot(*spring0[k])
+    inverted = spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, KT, GAMMA_T, lever)
+    scale = np.abs(spring).max()
+    assert np.abs(inverted - spring).max() <= 1e-10 * scale
+    if mu == 0.05:
+        assert sliding > m // 4
+    # another lever arm's inversion is wrong by far more than round-off (the spins matter)
+    other = spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, KT, GAMMA_T, (lever + 1) % 3)
+    assert np.abs(other - spring).max() > 1e-4 * scale
