@@ -68,6 +68,19 @@ def simulator_scenarios(timeout: float) -> Path:
     return _simulator["folder"] / "scenarios.npz"
 
 
+@pytest.fixture(scope="session")
+def simulated():
+    """Every scenario of tests/cuda_scenarios.py run once on numba's CUDA simulator, as {scenario: {name:
+    array}}: one subprocess, started right after collection so that it runs beside the other tests."""
+    # the timeout only guards against a hang: on a loaded machine the simulator needs many minutes
+    data = np.load(simulator_scenarios(timeout=1800))
+    result = {}
+    for key in data.files:
+        scenario, name = key.split("/", 1)
+        result.setdefault(scenario, {})[name] = data[key]
+    return result
+
+
 def pytest_sessionfinish(session, exitstatus):
     if "process" in _simulator:
         if _simulator["process"].poll() is None:

@@ -17,6 +17,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 import jamstress as js  # noqa: E402
+import protocol_suite  # noqa: E402
 from conftest import overlapping_packing  # noqa: E402
 
 STATE = ("positions", "velocities", "omegas", "forces", "torques", "_spring", "_partner", "_row_start",
@@ -166,7 +167,8 @@ def ensemble(engine):
 
 
 SCENARIOS = {"forces": forces, "rebuilds": rebuilds, "growth": growth, "protocol": protocol,
-             "protocol_small_chunks": protocol_small_chunks, "ensemble": ensemble}
+             "protocol_small_chunks": protocol_small_chunks, "ensemble": ensemble,
+             **protocol_suite.scenarios_for("cuda")}  # the backend-parametrised suite's share
 
 
 def run_all(engine: str, path: Path) -> None:

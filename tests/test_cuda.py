@@ -22,25 +22,12 @@ import cuda_scenarios as scenarios
 import jamstress as js
 import naive
 from jamstress.protocols import settings_from
-from conftest import simulator_environment, simulator_scenarios
+from conftest import simulator_environment
 
 HERE = Path(__file__).parent
 # the protocol scenarios cap their relaxations on purpose (they compare engines, not balance), so
 # their final states are not relaxed and the protocol says so
 pytestmark = pytest.mark.filterwarnings("ignore:.*final state not relaxed:RuntimeWarning")
-
-
-@pytest.fixture(scope="session")
-def simulated():
-    """Every scenario run once on numba's CUDA simulator, as {scenario: {name: array}}: one subprocess,
-    started by conftest.py right after collection so that it runs beside the other tests."""
-    # the timeout only guards against a hang: on a loaded machine the simulator needs many minutes
-    data = np.load(simulator_scenarios(timeout=1800))
-    result = {}
-    for key in data.files:
-        scenario, name = key.split("/", 1)
-        result.setdefault(scenario, {})[name] = data[key]
-    return result
 
 
 @pytest.fixture(scope="session")
@@ -174,6 +161,7 @@ class TestCudaEqualsNumba:
     def test_state_bitwise(self, simulated, on_numba, scenario):
         """``ensemble``: ``run_ensembles(backend="cuda")`` (one GPU batch) writes the numba workers' files."""
         gpu, cpu = simulated[scenario], on_numba(scenario)
+        assert cpu and set(cpu) <= set(gpu), f"scenario {scenario}: nothing to compare, or arrays missing on the GPU"
         for name in cpu:
             assert np.array_equal(gpu[name], cpu[name]), name
 
@@ -183,6 +171,7 @@ class TestCudaEqualsNumba:
 
     def test_protocol_log_and_final_state(self, simulated, on_numba):
         gpu, cpu = simulated["protocol"], on_numba("protocol")
+        assert cpu and set(cpu) <= set(gpu), "protocol scenario: nothing to compare, or arrays missing on the GPU"
         for name in cpu:
             if name.endswith(("log_pressure", "log_kinetic_energy")):
                 # virial and kinetic energy are fixed-shape tree sums on the device, serial sums on the CPU
@@ -193,7 +182,7 @@ class TestCudaEqualsNumba:
     def test_chunk_length_does_not_matter(self, simulated):
         """Relaunching every 3 steps and draining the log every 2 rows changes no bit."""
         whole, chunked = simulated["protocol"], simulated["protocol_small_chunks"]
-        assert whole.keys() - {"seconds"} == chunked.keys() - {"seconds"}
+        assert whole.keys() - {"seconds"} == chunked.keys() - {"seconds"} and len(whole) > 1
         for name in whole:
             if name != "seconds":
                 assert np.array_equal(whole[name], chunked[name]), name

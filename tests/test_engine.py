@@ -207,10 +207,12 @@ def test_history_survives_neighbor_rebuilds():
 def test_bitwise_identical_across_thread_counts():
     import numba
 
+    if numba.config.NUMBA_NUM_THREADS == 1:
+        pytest.skip("one numba thread here: nothing to compare the serial kernels with")
     p = overlapping_packing(n=300, seed=11)
     model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
     runs = []
-    for threads in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+    for threads in (1, numba.config.NUMBA_NUM_THREADS):
         sim = js.Simulation(p, model, dt=5e-5, check_dt=False, threads=threads)
         sim.run(500)
         runs.append((sim.positions.copy(), sim.velocities.copy(), sim.omegas.copy(), sim.forces.copy()))

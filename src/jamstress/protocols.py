@@ -6,7 +6,8 @@ below ``force_tol``, for at most ``max_relax_steps`` (a short cap makes a finite
 compression; the final state then relaxes for up to ``final_relax_steps``, and compression goes
 on if it falls short of the target). Cycles repeat until the pressure reaches the target.
 Settling (``settle=True``) then gives back part of the last strain step until |P − target| ≤
-``pressure_tolerance`` · target; when that fails (a small packing can unjam on the way back)
+``pressure_tolerance`` · target (also when the first cycle already passes the target: the start
+then counts as unstressed); when that fails (a small packing can unjam on the way back)
 the relaxed overshoot is kept, so the final P is never below the tolerance band (summary
 ``on_target`` says which). Summary ``relaxed`` says whether the final state met ``force_tol``;
 it does not when its relaxation hit ``final_relax_steps`` or dt is too large for the damping, and
@@ -223,8 +224,9 @@ class Compressor:
 
     @classmethod
     def resume(cls, checkpoint, *, checkpoint_interval: float = 300.0, progress=None,
-               threads: int | None = None) -> "Compressor":
-        """Continue from a checkpoint: the finished run is bitwise identical to an uninterrupted one."""
+               threads: int | None = None, backend: str = "numba") -> "Compressor":
+        """Continue from a checkpoint (on ``backend``, one with checkpoints): the finished run is bitwise
+        identical to an uninterrupted one."""
         checkpoint = Path(checkpoint)
         sim = Simulation.load(checkpoint, threads=threads)
         with open_jamstress(checkpoint, "checkpoint") as f:
@@ -236,7 +238,9 @@ class Compressor:
             state = json.loads(g.attrs["state"])
             log = {name: list(f["compression_log"][name][()]) for name in LOG_FIELDS}
         self = cls(None, model, settings, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
-                   progress=progress)
+                   progress=progress, backend=backend)
+        backends.get(backend).require_lever_arm(sim.model.lever_arm)
+        sim.backend = backend
         self.sim = sim
         self.cycle, self.phase, self.jammed = state["cycle"], state["phase"], state["jammed"]
         self.jamming, self.settle_iterations, self.elapsed = state["jamming"], state["settle_iterations"], state["elapsed"]
@@ -303,7 +307,10 @@ class Compressor:
         The strain (relative to the overshooting state) is bracketed between the last cycle below
         the target (−strain_step) and the overshoot (0); each try is the secant point of the
         bracket, or its midpoint when the secant leaves it (pressure is history-dependent with
-        friction, so tries never leave the last strain step).
+        friction, so tries never leave the last strain step). When the first cycle already passes
+        the target there is no cycle below it: the start counts as unstressed, P = 0 at
+        −strain_step (exact for a start without contacts, such as ``Packing.random``). Every
+        backend follows this rule (tests/test_protocol_backends.py).
         """
         s = self.settings
         below = next((p for p in reversed(self.log["pressure"][:-1]) if p < s.target_pressure), 0.0)

@@ -350,7 +350,8 @@ class DeviceBatch:
             sys_int[b, K.I_PROTOCOL] = PROTOCOL_CODE[s.protocol]
             sys_real[b, [K.R_FORCE_TOL, K.R_TARGET_P, K.R_STRAIN_STEP, K.R_JAM_P, K.R_P_TOL, K.R_MU_TARGET,
                          K.R_FACTOR, K.R_PREV_P]] = (s.force_tol, s.target_pressure, s.strain_step, s.jamming_pressure,
-                                                     s.pressure_tolerance, model.mu, 1.0 - s.strain_step, np.nan)
+                                                     s.pressure_tolerance, model.mu, 1.0 - s.strain_step,
+                                                     0.0)  # the start counts as unstressed (protocols.Compressor._settle)
             sys_int[b, K.I_KICK_EVERY] = s.agitation_every
             sys_int[b, K.I_KICK_DUE] = int(s.protocol == "agitated")  # cycle 0 starts with a kick
             sys_real[b, K.R_KICK_AMP] = s.agitation_amplitude
@@ -415,8 +416,7 @@ def run_simulation(sim: Simulation, n_steps: int, force_tol: float) -> int:
 
 
 FAIL_TEXT = {K.FAIL_BOX: "the strain step makes the box smaller than two interaction ranges of the neighbor list",
-             K.FAIL_MAX_CYCLES: "max_cycles reached before the target pressure; raise max_cycles or check the model",
-             K.FAIL_SETTLE: "the first cycle already passed the target pressure; start from a looser packing"}
+             K.FAIL_MAX_CYCLES: "max_cycles reached before the target pressure; raise max_cycles or check the model"}
 
 
 def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None,

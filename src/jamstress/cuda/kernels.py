@@ -50,7 +50,6 @@ PH_FAILED = 4
 
 FAIL_BOX = 1          # the strain step would make the box smaller than two interaction ranges
 FAIL_MAX_CYCLES = 2   # max_cycles reached before the target pressure
-FAIL_SETTLE = 3       # the target pressure was reached in the first cycle (no secant possible)
 
 PROTOCOL_FRICTIONAL = 0
 PROTOCOL_FRICTIONLESS_UNTIL_JAMMING = 1
@@ -556,8 +555,6 @@ def _decide(status, sys_int, sys_real, log, b, virial, pressure):
     elif pressure >= target:
         if not sys_int[b, I_SETTLE_ENABLED] or close:
             _finish(status, sys_int, b, PH_DONE, 0)
-        elif sys_int[b, I_CYCLE] < 2:
-            _finish(status, sys_int, b, PH_FAILED, FAIL_SETTLE)
         else:
             sys_real[b, R_SNAP_BOX_X] = sys_real[b, R_BOX_X]
             sys_real[b, R_SNAP_BOX_Y] = sys_real[b, R_BOX_Y]

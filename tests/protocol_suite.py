@@ -1,0 +1,74 @@
+"""Protocol scenarios that every backend runs (tests/test_protocol_backends.py).
+
+Each scenario is ``fn(backend) -> {name: array}`` with the capabilities it needs
+(``jamstress.backends``); a backend without one of them skips it. The numba backend runs them in
+the test process; the cuda backend on numba's CUDA simulator, in the subprocess of
+tests/cuda_scenarios.py (saved as ``suite_<scenario>/<name>``); another backend in the test
+process if its module imports. Sizes are tiny (16 disks): the simulator runs each GPU thread as
+a Python thread.
+"""
+
+import functools
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import jamstress as js
+from jamstress import backends, protocols
+
+# large strain steps and loose tolerances: a few cycles, a few hundred MD steps each
+FAST = dict(strain_step=0.004, force_tol=3e-2, max_relax_steps=100)
+
+
+@functools.lru_cache(maxsize=None)
+def jammed_start(seed: int = 4) -> js.Packing:
+    """16 frictionless disks compressed (numba) to P ≈ 0.5, velocities zeroed: the next strain step overshoots."""
+    p = js.Packing.random(n=16, packing_fraction=0.5, seed=seed)
+    q = js.compress(p, js.HertzMindlin(mu=0.0), target_pressure=0.5, strain_step=0.009, force_tol=1e-3,
+                    max_relax_steps=300, settle=False).packing
+    return js.Packing(box=q.box, positions=q.positions, radii=q.radii)
+
+
+def _result_arrays(result) -> dict:
+    s = result.summary
+    out = {f"log_{name}": np.asarray(values) for name, values in result.log.items()}
+    out.update(positions=result.packing.positions, box=np.array(result.packing.box), cycles=np.array(s["cycles"]),
+               settle_iterations=np.array(s["settle_iterations"]), on_target=np.array(s["on_target"]),
+               pressure=np.array(s["pressure"]))
+    return out
+
+
+def first_cycle_overshoot(backend: str) -> dict:
+    """The first cycle passes the target (P ≈ 0.09 against 0.05): settling starts from the bracket
+    (−strain_step, P = 0) on every backend (protocols.Compressor._settle)."""
+    settings = dict(FAST, protocol="frictional", target_pressure=0.05, pressure_tolerance=0.2)
+    return _result_arrays(js.compress(jammed_start(), js.HertzMindlin(), backend=backend, **settings))
+
+
+def stop_and_resume(backend: str) -> dict:
+    """Stopped after 2 cycles with a checkpoint, resumed from it: the result of one uninterrupted run."""
+    settings = protocols.settings_from(**FAST, protocol="frictionless-until-jamming", target_pressure=1.0)
+    start = js.Packing(box=tuple(1.02 * b for b in jammed_start(9).box), positions=1.02 * jammed_start(9).positions,
+                       radii=jammed_start(9).radii)
+    whole = protocols.Compressor(start, js.HertzMindlin(), settings, backend=backend).run()
+    with tempfile.TemporaryDirectory() as tmp:
+        first = protocols.Compressor(start, js.HertzMindlin(), settings, checkpoint=Path(tmp) / "c.h5",
+                                        backend=backend)
+        assert first.run(stop_after_cycles=2) is None
+        resumed = protocols.Compressor.resume(Path(tmp) / "c.h5", backend=backend).run()
+    out = {f"whole_{k}": v for k, v in _result_arrays(whole).items()}
+    out.update({f"resumed_{k}": v for k, v in _result_arrays(resumed).items()})
+    return out
+
+
+# name: (scenario, capabilities it needs)
+SCENARIOS = {"first_cycle_overshoot": (first_cycle_overshoot, frozenset()),
+             "stop_and_resume": (stop_and_resume, frozenset({"checkpoints"}))}
+
+
+def scenarios_for(backend: str) -> dict:
+    """{f"suite_{name}": fn() -> arrays} of the scenarios ``backend`` can run (for tests/cuda_scenarios.py)."""
+    have = backends.get(backend).capabilities
+    return {f"suite_{name}": (lambda engine, fn=fn: fn(engine)) for name, (fn, needs) in SCENARIOS.items()
+            if needs <= have}

@@ -1,0 +1,102 @@
+"""No import cycles in src/jamstress: the graph of every import statement, top-level and inside functions.
+
+``from P import name`` is an edge to the module P.name when that is a module of the package, else to
+P (a package's ``__init__``). Importing P.m also runs P's ``__init__`` first; that implicit edge is
+not counted (it would make every module depend on jamstress/__init__.py). Backend modules are
+loaded by name (``jamstress.backends.load``), which is not an import statement: they sit above
+``simulation`` and ``protocols`` and may import them.
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+import jamstress
+
+PACKAGE = Path(jamstress.__file__).parent
+
+# issue 19 item 2 (engine state and h5 below Packing and Simulation) removes these edges: h5 imports
+# Packing and Simulation, and they import h5 inside save/load
+PENDING = {("jamstress.packing", "jamstress.h5"), ("jamstress.simulation", "jamstress.h5")}
+
+
+def import_graph() -> dict:
+    """{module: set of jamstress modules it imports} for every module under src/jamstress."""
+    modules = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+        package = parts[-1] == "__init__"
+        modules[".".join(parts[:-1] if package else parts)] = (path, package)
+    graph = {}
+    for name, (path, package) in modules.items():
+        here = name if package else name.rsplit(".", 1)[0]
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = here.split(".")[:len(here.split(".")) - node.level + 1]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                if target.split(".")[0] != "jamstress":
+                    continue
+                for alias in node.names:
+                    sub = f"{target}.{alias.name}"
+                    edges.add(sub if sub in modules else target)
+            elif isinstance(node, ast.Import):
+                edges.update(a.name for a in node.names if a.name.split(".")[0] == "jamstress")
+        edges.discard(name)
+        graph[name] = edges
+    return graph
+
+
+def cycles(graph: dict) -> list:
+    """The strongly connected components with more than one module (Tarjan), each sorted."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_parser_sees_top_level_and_in_function_imports():
+    graph = import_graph()
+    assert "jamstress.stress._geometry" in graph["jamstress.stress._spectra"]  # top level
+    assert "jamstress.h5" in graph["jamstress.simulation"]  # inside Simulation.save
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_import_cycles_besides_the_pending_engine_state_edges():
+    graph = import_graph()
+    for source, target in PENDING:
+        graph[source].discard(target)
+    assert cycles(graph) == []
+
+
+@pytest.mark.xfail(strict=True, reason="issue 19 item 2 (lead): h5 below Packing and Simulation; "
+                   "when this passes, empty PENDING and remove this marker")
+def test_no_import_cycles_at_all():
+    assert cycles(import_graph()) == []

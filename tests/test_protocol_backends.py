@@ -1,0 +1,74 @@
+"""The protocol suite (tests/protocol_suite.py) on every registered backend, skipping where a capability is missing.
+
+numba runs here; cuda on numba's CUDA simulator (the subprocess of tests/cuda_scenarios.py, see
+conftest.py); a backend registered later (LAMMPS) runs here when its module imports. Every
+backend must give the numba backend's results (the cuda log's pressure and kinetic energy are
+tree sums on the device: last-bit differences allowed there).
+"""
+
+import functools
+
+import numpy as np
+import pytest
+
+import protocol_suite as suite
+from jamstress import backends
+
+
+@functools.lru_cache(maxsize=None)
+def _in_process(name: str, backend: str) -> dict:
+    return suite.SCENARIOS[name][0](backend)
+
+
+def _results(name: str, backend: str, simulated) -> dict:
+    fn, needs = suite.SCENARIOS[name]
+    missing = needs - backends.get(backend).capabilities
+    if missing:
+        pytest.skip(f"the {backend} backend lacks {', '.join(sorted(missing))}")
+    if backend == "cuda":
+        return simulated[f"suite_{name}"]
+    if backend != "numba":
+        try:
+            backends.load(backend)
+        except ImportError as exc:
+            pytest.skip(f"the {backend} backend does not import here: {exc}")
+    return _in_process(name, backend)
+
+
+@pytest.fixture(params=backends.names())
+def backend(request):
+    return request.param
+
+
+def test_first_cycle_overshoot_settles_from_an_unstressed_start(backend, simulated):
+    """One cycle passes the target; settling (bracket −strain_step at P = 0) lands in the band, or keeps the
+    relaxed overshoot: never below the band, and the cycle count stays 1."""
+    r = _results("first_cycle_overshoot", backend, simulated)
+    target, tol = 0.05, 0.2
+    assert int(r["cycles"]) == 1 and int(r["settle_iterations"]) >= 1
+    assert r["log_pressure"][0] > (1 + tol) * target  # the overshoot of cycle 1
+    assert float(r["pressure"]) >= (1 - tol) * target
+    assert bool(r["on_target"]) or float(r["pressure"]) == r["log_pressure"][0]
+    assert np.all(r["log_cycle"] == 1) and r["log_cycle"].size == 1 + int(r["settle_iterations"]) + (
+        0 if bool(r["on_target"]) else 1)
+
+
+def test_stopped_and_resumed_equals_one_run(backend, simulated):
+    r = _results("stop_and_resume", backend, simulated)
+    names = [k[len("whole_"):] for k in r if k.startswith("whole_")]
+    assert len(names) > 5
+    for name in names:
+        assert np.array_equal(r[f"whole_{name}"], r[f"resumed_{name}"]), name
+
+
+@pytest.mark.parametrize("name", sorted(suite.SCENARIOS))
+def test_every_backend_gives_the_numba_results(backend, name, simulated):
+    if backend == "numba":
+        pytest.skip("the reference")
+    got, want = _results(name, backend, simulated), _in_process(name, "numba")
+    assert want and set(want) <= set(got)
+    for key in want:
+        if backend == "cuda" and key.endswith(("log_pressure", "log_kinetic_energy")):
+            np.testing.assert_allclose(got[key], want[key], rtol=1e-13, atol=1e-16)
+        else:
+            assert np.array_equal(got[key], want[key]), key
