@@ -1,4 +1,4 @@
-"""Force-chain maps and spectrum/variance figures (issue 4 items 7, 9)."""
+"""Force-chain maps and spectrum/variance figures."""
 
 import matplotlib
 

@@ -1,4 +1,4 @@
-"""Figures: force-chain maps, S_P(k), S_τ(k) and V_P(R) (issue 4, items 7 and 9).
+"""Figures: force-chain maps, S_P(k), S_τ(k) and V_P(R).
 
 Everything draws on a matplotlib ``Axes`` (a new figure when ``ax`` is None) with the Agg
 backend, and returns the axes; nothing calls ``plt.show``. Axis labels carry reduced units:

@@ -30,8 +30,9 @@ class ContactGeometry:
     f_n, f_t    : (M,) components F·n (> 0 repulsive) and F·t
     force_n, force_t : (M, 2) the normal and tangential force vectors (f_n n, f_t t)
     box         : (Lx, Ly);  area : Lx·Ly;  positions : (N, 2) particle centres
-    periodic    : False for a walled frame (``packing.periodic``): r_ij is then not wrapped,
-                  and the Fourier and circle estimators refuse it (walled frames: issue 4 item 8)
+    periodic    : False for a walled frame (``packing.periodic``): r_ij is then not wrapped; the
+                  spectra then window an analysis region (``_walled``) and the variance takes
+                  circles inside it (method="circles")
     """
 
     i: np.ndarray
@@ -134,7 +135,8 @@ def _periodic(obj, what: str) -> ContactGeometry:
     """The geometry of a periodic packing, or a one-line error naming ``what`` for a walled one."""
     g = _geometry(obj)
     if not g.periodic:
-        raise fail("packing.periodic", False, f"{what} needs a periodic packing; walled frames are not supported yet")
+        raise fail("packing.periodic", False, f"{what} needs a periodic packing (walled frames: the spectra window "
+                   "an analysis region, the variance takes method='circles')")
     return g
 
 
