@@ -57,9 +57,10 @@ def test_random_packing_too_dense_is_a_clear_error():
     (dict(positions=[[np.inf, 1], [2, 2]]), r"positions\[0, 0\] = inf"),
     (dict(radii=[0.4, -0.1]), r"radii\[1\] = -0.1"),
     (dict(radii=[0.4, 0.0]), r"radii\[1\] = 0.0"),
-    (dict(radii=[0.4, 0.4, 0.4]), r"positions = 'array of shape \(2, 2\)'|positions = 'length 2'"),
-    (dict(velocities=[[0, 0]]), r"velocities = 'length 1'"),
-    (dict(omegas=[0, 0, 0]), r"omegas = 'length 3'"),
+    # a length mismatch names both arrays and both lengths
+    (dict(radii=[0.4, 0.4, 0.4]), r"positions, radii = 'lengths 2, 3': expected one entry per particle in each"),
+    (dict(velocities=[[0, 0]]), r"velocities, radii = 'lengths 1, 2'"),
+    (dict(omegas=[0, 0, 0]), r"omegas, radii = 'lengths 3, 2'"),
     (dict(box=(1.5, 10)), r"box = \(1.5, 10.0\): smaller than two largest diameters"),
     (dict(box=(-1, 10)), r"box = \(-1.0, 10.0\): box lengths must be positive"),
     (dict(masses=[1.0, 0.0]), r"masses\[1\] = 0.0"),
@@ -72,6 +73,12 @@ def test_bad_packing_input_is_a_one_line_error(kwargs, field):
     with pytest.raises(js.JamstressError, match=field) as err:
         js.Packing(**base)
     assert "\n" not in str(err.value)
+
+
+def test_contact_length_mismatch_names_both_arrays():
+    with pytest.raises(js.JamstressError, match=r"^contacts.force, contacts.i = 'lengths 2, 1': expected one entry per "
+                       r"contact in each$"):
+        js.Contacts(i=[0], j=[1], force=[[1.0, 0.0], [0.0, 1.0]])
 
 
 @pytest.mark.parametrize("kwargs, field", [

@@ -16,6 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ._umask import umask_file_mode
 from ._version import __version__
 from .errors import JamstressError
 from .model import HertzMindlin
@@ -41,6 +42,7 @@ def atomic_h5(path):
     if not path.parent.exists():
         raise JamstressError(f"{path}: directory {path.parent} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.fchmod(fd, umask_file_mode())  # mkstemp's 0600 would make results private to their owner
     os.close(fd)
     try:
         with h5py.File(tmp, "w") as f:

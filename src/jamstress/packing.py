@@ -1,4 +1,5 @@
-"""The state of a 2D periodic packing of disks: ``Packing`` and its ``Contacts``.
+"""The state of a 2D packing of disks, periodic (simulations) or walled (experiments): ``Packing``, its
+``Contacts`` and ``WallContacts``.
 
 Conventions (DESIGN.md §2.1): reduced units, box ``[0, Lx) x [0, Ly)``, masses ``ρπr²`` and
 moments of inertia ``½ m r²`` for 2D disks (``convention="disk"``, LAMMPS ``set density/disc``
@@ -48,9 +49,10 @@ def _index_array(name: str, value) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.int64)
 
 
-def _check_length(name: str, arr: np.ndarray, n: int, what: str = "particles") -> None:
+def _check_length(name: str, arr: np.ndarray, n: int, reference: str = "radii", what: str = "particle") -> None:
+    """A one-line error naming both arrays and both lengths unless ``arr`` has ``n`` rows, as ``reference`` has."""
     if arr.shape[0] != n:
-        raise fail(name, f"length {arr.shape[0]}", f"expected one entry per {what[:-1]} ({n} {what})")
+        raise fail(f"{name}, {reference}", f"lengths {arr.shape[0]}, {n}", f"expected one entry per {what} in each")
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,11 +74,11 @@ class Contacts:
         i = _index_array("contacts.i", self.i)
         j = _index_array("contacts.j", self.j)
         m = i.shape[0]
-        _check_length("contacts.j", j, m, "contacts")
+        _check_length("contacts.j", j, m, "contacts.i", "contact")
         force = np.zeros((m, 2)) if self.force is None else _float_array("contacts.force", self.force, (-1, 2))
         spring = np.zeros((m, 2)) if self.spring is None else _float_array("contacts.spring", self.spring, (-1, 2))
-        _check_length("contacts.force", force, m, "contacts")
-        _check_length("contacts.spring", spring, m, "contacts")
+        _check_length("contacts.force", force, m, "contacts.i", "contact")
+        _check_length("contacts.spring", spring, m, "contacts.i", "contact")
         same = np.nonzero(i == j)[0]
         if same.size:
             raise fail(f"contacts.j[{same[0]}]", int(j[same[0]]), "a particle cannot touch itself")
@@ -116,8 +118,8 @@ class WallContacts:
         i = _index_array("wall_contacts.i", self.i)
         point = _float_array("wall_contacts.point", self.point, (-1, 2))
         force = _float_array("wall_contacts.force", self.force, (-1, 2))
-        _check_length("wall_contacts.point", point, i.shape[0], "contacts")
-        _check_length("wall_contacts.force", force, i.shape[0], "contacts")
+        _check_length("wall_contacts.point", point, i.shape[0], "wall_contacts.i", "contact")
+        _check_length("wall_contacts.force", force, i.shape[0], "wall_contacts.i", "contact")
         object.__setattr__(self, "i", i)
         object.__setattr__(self, "point", point)
         object.__setattr__(self, "force", force)
@@ -137,9 +139,9 @@ class WallContacts:
 
 @dataclass(frozen=True, eq=False)
 class Packing:
-    """A 2D periodic packing of disks.
+    """A 2D packing of disks: periodic in x and y (default), or a walled frame (``periodic=False``).
 
-    box        : (Lx, Ly) box lengths; the box is [0, Lx) x [0, Ly), periodic in x and y
+    box        : (Lx, Ly) box lengths; the box is [0, Lx) x [0, Ly) (periodic: in x and y)
     positions  : (N, 2) disk centres, wrapped into the box on construction
     radii      : (N,) radii, > 0
     velocities : (N, 2), default zeros;  omegas : (N,) angular velocity about z, default zeros

@@ -7,6 +7,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from .._umask import umask_file_mode
 from ..errors import JamstressError
 
 
@@ -45,9 +46,11 @@ def atomic_texts(*paths):
     for t in targets:
         _check_target(t)
     temps, handles = [], []
+    mode = umask_file_mode()
     try:
         for t in targets:
             fd, tmp = tempfile.mkstemp(prefix=f".{t.name}.", suffix=".tmp", dir=t.parent)
+            os.fchmod(fd, mode)  # mkstemp's 0600 would make the files private to their owner
             temps.append(tmp)
             handles.append(os.fdopen(fd, "w"))
         yield handles
