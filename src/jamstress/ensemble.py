@@ -38,7 +38,9 @@ from . import backends
 from ._version import __version__
 from .config import ModelConfig, PackingConfig, one_line
 from .errors import JamstressError, fail
-from .protocols import CompressSettings, check_settings_on
+from .h5 import load_metadata
+from .packing import Packing
+from .protocols import CompressSettings, Compressor, check_settings_on
 
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 1
@@ -103,10 +105,8 @@ def run_sample(task: dict) -> dict:
     """Run (or resume, or just read back) one sample; returns its compression summary. Picklable for any pool.
     Warnings raised while it runs are returned in the summary's ``warnings`` (messages) for the driver.
 
-    task: {"spec": EnsembleSpec as dict, "index": int, "outdir": str}.
+    task: {"spec": EnsembleSpec as dict, "index": int, "outdir": str[, "backend": a backend name, default "numba"]}.
     """
-    from .h5 import load_metadata
-
     spec = EnsembleSpec.model_validate(task["spec"])
     index = int(task["index"])
     paths = sample_paths(Path(task["outdir"]), spec.protocol, index)
@@ -118,14 +118,12 @@ def run_sample(task: dict) -> dict:
             return load_metadata(paths["file"])["compression"]
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            summary = _compress_sample(spec, index, paths)
+            summary = _compress_sample(spec, index, paths, task.get("backend", "numba"))
         messages = list(dict.fromkeys(str(w.message) for w in caught))
         return {**summary, "warnings": messages} if messages else summary
 
 
-def _compress_sample(spec: EnsembleSpec, index: int, paths: dict) -> dict:
-    from .protocols import Compressor
-
+def _compress_sample(spec: EnsembleSpec, index: int, paths: dict, backend: str) -> dict:
     last = [0.0]
 
     def progress(row):
@@ -138,18 +136,17 @@ def _compress_sample(spec: EnsembleSpec, index: int, paths: dict) -> dict:
 
     if paths["checkpoint"].exists():
         runner = Compressor.resume(paths["checkpoint"], checkpoint_interval=spec.checkpoint_interval,
-                                   progress=progress, threads=spec.threads)
+                                   progress=progress, threads=spec.threads, backend=backend)
     else:
         packing, settings = _sample_start(spec, index)
         runner = Compressor(packing, spec.model.build(), settings, checkpoint=paths["checkpoint"],
-                            checkpoint_interval=spec.checkpoint_interval, progress=progress, threads=spec.threads)
+                            checkpoint_interval=spec.checkpoint_interval, progress=progress, threads=spec.threads,
+                            backend=backend)
     return _save_sample(runner.run(), spec, index, paths)
 
 
 def _sample_start(spec: EnsembleSpec, index: int):
     """(dilute start, compress settings) of sample ``index``."""
-    from .packing import Packing
-
     seed = sample_seed(spec.master_seed, index)
     pc = spec.packing
     packing = Packing.random(n=pc.n, packing_fraction=pc.packing_fraction, seed=seed, radii=pc.radii,
@@ -334,13 +331,14 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     scheduler : None (local process pool), "local" (Dask LocalCluster) or a Dask scheduler address
     retries   : attempts after a failure before a sample is marked "failed" (this run)
     progress  : called about once a second with {"done", "total", "failed", "running": [...], "eta_s"}
-    backend   : a name of ``jamstress.backends``: "numba" (CPU workers), or a backend with the capability
-                "batching" ("cuda": all pending samples as one GPU batch in this process)
+    backend   : a name of ``jamstress.backends``: with the capability "batching" ("cuda") all pending samples
+                run as one batch in this process; otherwise ("numba") in the workers, each sample
+                checkpointed (the backend needs "checkpoints")
     Raises JamstressError (one line) at the end if any sample failed.
     """
     b = backends.get(backend)
-    if not b.supports("batching") and b.module is not None:
-        raise fail("backend", backend, "ensembles run on the numba workers or as one batch of a batching backend")
+    if not b.supports("batching"):
+        b.require("checkpoints", "backend", backend)  # workers checkpoint every sample
     for spec in specs:
         check_settings_on(backend, spec.compress, f"{spec.protocol}.compress")
     outdir = Path(outdir)
@@ -375,7 +373,7 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
             while queue and len(running) < workers:
                 entry = queue.pop(0)
                 task = {"spec": by_protocol[entry["protocol"]].model_dump(mode="json"), "index": entry["index"],
-                        "outdir": str(outdir)}
+                        "outdir": str(outdir), "backend": backend}
                 key = sample_key(entry["protocol"], entry["index"])
                 running[pool.submit(task, key)] = entry
                 entry["status"] = "running"
