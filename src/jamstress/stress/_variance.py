@@ -37,9 +37,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import j1
 
 from ..errors import fail
-from ._circles import circle_averages, circle_sums, window
+from ._circles import circle_averages, circle_sums
 from ._densities import CONTACT_WEIGHTS, density_fields, half_plane, packing_list
 from ._fourier import _modes
 from ._geometry import _geometry
@@ -101,7 +102,26 @@ def _radii(radii, boxes, hmax, method, regions=()):
     return R
 
 
+def _shells(K, nx, ny, box):
+    """Modes grouped by |k|: the class (Ny, Nx) of every mode of the grid K (Ny, Nx) of |k|, and each class's |k|.
+
+    A square box groups n_x² + n_y² (the ±, swapped and sum-of-two-squares twins of a mode share
+    its |k|, ~10 modes per class at n_max = 1024); another box groups (|n_x|, |n_y|). A class's
+    |k| is the mean of its modes' |k| (they agree to the last bit or two)."""
+    NX, NY = np.meshgrid(np.arange(-nx, nx + 1), np.arange(-ny, ny + 1))
+    if box[0] == box[1]:
+        key = NX * NX + NY * NY
+        present = np.bincount(key.ravel()) > 0
+        index = (np.cumsum(present) - 1)[key]
+    else:
+        index = np.abs(NX) * (ny + 1) + np.abs(NY)
+    count = np.bincount(index.ravel())
+    return index, np.bincount(index.ravel(), K.ravel()) / np.maximum(count, 1)
+
+
 def _fourier_variance(plist, R, quantity, n_max, tol):
+    """V per sample from the power |X_k|² summed per |k| class (``_shells``): one Fourier field per
+    sample, then per radius one weight w_R(k)² per class instead of per mode."""
     per = []  # (S, nR) within-sample sums; X0 per sample
     x0 = []
     mode_var = []
@@ -119,18 +139,22 @@ def _fourier_variance(plist, R, quantity, n_max, tol):
         power = np.abs(X) ** 2
         zero = (ny, nx)
         x0.append(X[zero].real)
-        power_nz = power.copy()
-        power_nz[zero] = 0.0
         half = half_plane(nx, ny)
+        index, k_class = _shells(K, nx, ny, g.box)
+        # class 0 is k = 0 alone (n = (0, 0)): left out of the sum, and w_R = 2 J₁(kR)/(kR) needs k > 0
+        power_class = np.bincount(index.ravel(), power.ravel(), k_class.size)[1:]
+        power2_half = np.bincount(index[half], power[half] ** 2, k_class.size)[1:]
+        k_class = k_class[1:]
         v = np.empty(R.size)
         mv = np.empty(R.size)
         kcut = 2 * np.pi * min(nx / g.box[0], ny / g.box[1])
         edge = (K > 0.9 * kcut) & (K <= kcut)
         s_edge = g.area * power[edge].mean() if edge.any() else 0.0
         for t, r in enumerate(R):
-            w2 = window(K, r) ** 2
-            v[t] = np.sum(power_nz * w2)
-            mv[t] = np.sum(2.0 * (w2[half] * power[half]) ** 2)
+            x = k_class * r
+            w2 = (2.0 * j1(x) / x) ** 2
+            v[t] = np.einsum("c,c->", power_class, w2)  # not BLAS: its threads cost more than this sum
+            mv[t] = 2.0 * np.einsum("c,c,c->", power2_half, w2, w2)
             trunc[t] = max(trunc[t], 2.0 / np.pi**2 * s_edge / (r**3 * kcut))
         per.append(v)
         mode_var.append(mv)
