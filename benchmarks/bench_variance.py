@@ -4,7 +4,7 @@ V_P(R) = Σ_{k≠0} |P_k|² w_R(k)² (+ the sample-to-sample term) on the grid |
 so that K·R_min ≥ 64 (1024 here). The reference evaluates w_R(k)² = (2J₁(kR)/(kR))² on every mode
 for every radius (the code before this benchmark); ``pressure_variance`` sums the power per |k|
 class and weighs each class once per radius. Both start from the same Fourier field (timed
-apart). Prints seconds, the ratio and the largest relative difference of V and its error. Not a test.
+apart). Prints wall and CPU seconds (all threads of this process), the ratios and the largest relative difference of V and its error. Not a test.
 
     .venv/bin/python benchmarks/bench_variance.py [--n 16000] [--radii 50]
 """
@@ -50,20 +50,21 @@ def main(argv=None):
     n_max = _auto_nmax(p.box, R.min())
     print(f"N = {args.n}, {len(p.contacts)} contacts, box {p.box[0]:.1f}, {args.radii} radii {R[0]:.2f}..{R[-1]:.2f}, "
           f"n_max = {n_max}, tol = {args.tol:g}")
-    t0 = time.perf_counter()
-    density_fields(p, n_max, ("pressure",), args.tol)
-    t_field = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    v_ref, err_ref = per_mode_variance(p, R, n_max, args.tol)
-    t_ref = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    var = st.pressure_variance(p, R, tol=args.tol)
-    t_new = time.perf_counter() - t0
+    def timed(fn):
+        """(result, wall seconds, CPU seconds of this process: all its threads, so a fairer cost on a busy machine)."""
+        w, c = time.perf_counter(), time.process_time()
+        out = fn()
+        return out, time.perf_counter() - w, time.process_time() - c
+
+    _, t_field, c_field = timed(lambda: density_fields(p, n_max, ("pressure",), args.tol))
+    (v_ref, err_ref), t_ref, c_ref = timed(lambda: per_mode_variance(p, R, n_max, args.tol))
+    var, t_new, c_new = timed(lambda: st.pressure_variance(p, R, tol=args.tol))
     dv = np.max(np.abs(var.V - v_ref) / v_ref)
     de = np.max(np.abs(var.stderr - err_ref) / err_ref)
-    print(f"Fourier field alone      {t_field:8.2f} s")
-    print(f"per-mode reference       {t_ref:8.2f} s")
-    print(f"pressure_variance        {t_new:8.2f} s   ratio {t_ref / t_new:.1f}x")
+    print(f"                         wall s    CPU s")
+    print(f"Fourier field alone      {t_field:7.2f}  {c_field:7.2f}")
+    print(f"per-mode reference       {t_ref:7.2f}  {c_ref:7.2f}")
+    print(f"pressure_variance        {t_new:7.2f}  {c_new:7.2f}   ratio {t_ref / t_new:.1f}x wall, {c_ref / c_new:.1f}x CPU")
     print(f"max relative difference  V {dv:.2e}   stderr {de:.2e}")
 
 

@@ -124,6 +124,11 @@ class CompressionResult:
         return Path(path)
 
 
+def on_target(settings: CompressSettings, pressure: float) -> bool:
+    """|P − target| ≤ pressure_tolerance · target."""
+    return abs(pressure - settings.target_pressure) <= settings.pressure_tolerance * settings.target_pressure
+
+
 def jamming_record(row: dict) -> dict:
     """What a summary keeps of the log row at jamming: packing_fraction, cycle, pressure, z_mechanical."""
     return {"packing_fraction": row["packing_fraction"], "cycle": row["cycle"], "pressure": row["pressure"],
@@ -149,7 +154,7 @@ def protocol_summary(settings: CompressSettings, log: dict, *, cycles: int, sett
         "max_velocity": float(np.sqrt(np.sum(velocities**2, axis=1)).max()),
         "max_omega": float(np.abs(omegas).max()),
         "unconverged_cycles": int(np.sum(~log["converged"].astype(bool))),
-        "on_target": bool(abs(last["pressure"] - s.target_pressure) <= s.pressure_tolerance * s.target_pressure),
+        "on_target": bool(on_target(s, last["pressure"])),
         "relaxed": bool(last["converged"]),  # the final state met force_tol (the test of Compressor._relax)
         "jamming": jamming,
     }
@@ -297,8 +302,7 @@ class Compressor:
         return self.settings.final_relax_steps or self.settings.max_relax_steps
 
     def _on_target(self, row: dict) -> bool:
-        s = self.settings
-        return abs(row["pressure"] - s.target_pressure) <= s.pressure_tolerance * s.target_pressure
+        return on_target(self.settings, row["pressure"])
 
     def _settle(self, row: dict) -> dict:
         """Undo part of the last strain step until |P − target| ≤ tol · target (20 tries at most;
