@@ -14,6 +14,9 @@ import pytest
 import protocol_suite as suite
 from jamstress import backends
 
+# the scenarios cap their relaxations on purpose (they compare backends, not balance): the protocol warns
+pytestmark = pytest.mark.filterwarnings("ignore:.*final state not relaxed:RuntimeWarning")
+
 
 @functools.lru_cache(maxsize=None)
 def _in_process(name: str, backend: str) -> dict:
