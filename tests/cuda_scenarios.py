@@ -6,6 +6,7 @@ and saves every returned array as ``<scenario>/<name>``. Sizes are tiny: the sim
 each GPU thread as a Python thread.
 """
 
+import contextlib
 import functools
 import sys
 import threading
@@ -166,8 +167,126 @@ def ensemble(engine):
     return out
 
 
+@contextlib.contextmanager
+def leader_first_schedule():
+    """The simulator runs thread 0 of the block alone up to its next barrier (or its end) after every
+    barrier, then the others; each launch records how many grid-wide barriers (grid.sync) each thread passed.
+
+    This is a schedule a GPU may produce (one block or warp runs ahead to the next barrier). There, a
+    thread that leaves the kernel while others wait at grid.sync hangs the grid; the simulator releases
+    a barrier once every *live* thread waits, so it would not hang: the unequal counts show it instead.
+    Yields the list of (fewest, most) barriers passed by a thread, one entry per launch.
+    """
+    from numba.cuda.simulator import kernel as sim_kernel
+    from numba.cuda.simulator import kernelapi
+
+    thread_type, manager_type, grid_type = sim_kernel.BlockThread, sim_kernel.BlockManager, kernelapi.GridGroup
+    originals = (thread_type.run, thread_type.syncthreads, manager_type.__init__, manager_type.run, grid_type.sync)
+    run, syncthreads, manager_init, manager_run, grid_sync = originals
+    launches = []
+
+    def leader_ahead(manager, passed):
+        return manager.leader_arrivals > passed or manager.leader_done
+
+    def patched_manager_init(self, *args, **kwargs):
+        manager_init(self, *args, **kwargs)
+        self.turn = threading.Condition()
+        self.leader_arrivals = 0
+        self.leader_done = False
+        self.grid_barriers = []
+
+    def patched_manager_run(self, *args):
+        manager_run(self, *args)
+        launches.append((min(self.grid_barriers), max(self.grid_barriers)))
+
+    def patched_run(self):
+        manager = self._manager
+        self.barriers_passed = 0
+        self.grid_passed = 0
+        if self.thread_id != 0:
+            with manager.turn:
+                manager.turn.wait_for(lambda: leader_ahead(manager, 0))
+        try:
+            run(self)
+        finally:
+            with manager.turn:
+                manager.grid_barriers.append(self.grid_passed)
+                if self.thread_id == 0:
+                    manager.leader_done = True
+                    manager.turn.notify_all()
+
+    def patched_syncthreads(self):
+        manager = self._manager
+        if self.thread_id == 0:
+            with manager.turn:
+                manager.leader_arrivals += 1
+                manager.turn.notify_all()
+        syncthreads(self)
+        self.barriers_passed += 1
+        if self.thread_id != 0:
+            with manager.turn:
+                manager.turn.wait_for(lambda: leader_ahead(manager, self.barriers_passed))
+
+    def patched_grid_sync(self):
+        threading.current_thread().grid_passed += 1
+        grid_sync(self)
+
+    thread_type.run, thread_type.syncthreads = patched_run, patched_syncthreads
+    manager_type.__init__, manager_type.run, grid_type.sync = patched_manager_init, patched_manager_run, patched_grid_sync
+    try:
+        yield launches
+    finally:
+        (thread_type.run, thread_type.syncthreads, manager_type.__init__, manager_type.run, grid_type.sync) = originals
+
+
+def closing_ring():
+    """Six disks closing in on a seventh, each 1.4 from it (R = 0.5, skin 0.3: no neighbors yet, one slot
+    allocated): the rebuild after ~30 steps needs 6 slots for disk 0 (thread 0) and 3 for the others."""
+    angles = np.arange(6) * np.pi / 3
+    ring = np.column_stack([np.cos(angles), np.sin(angles)])
+    positions = np.vstack([[0.0, 0.0], 1.4 * ring]) + 5.0
+    velocities = np.vstack([[0.0, 0.0], -1.0 * ring])
+    return js.Packing(box=(10.0, 10.0), positions=positions, radii=np.full(7, 0.5), velocities=velocities)
+
+
+def overflow_in_rebuild(engine):
+    """The closing ring for 40 steps of 5e-3; on the device the slots overflow inside a rebuild, with the
+    leader-first schedule: every thread must pass every grid barrier of every launch."""
+    sim = js.Simulation(closing_ring(), js.HertzMindlin(), dt=5e-3, check_dt=False, skin=0.3)
+    out = {}
+    if engine == "cuda":
+        from jamstress.cuda import DeviceBatch
+
+        batch = DeviceBatch([sim], growth_margin=0)
+        with leader_first_schedule() as launches:
+            batch.run(40)
+        batch.download()
+        out.update(regrowths=np.array(batch.regrowths), slot_capacity=np.array(batch.slot_capacity),
+                   grid_barriers=np.array(launches))
+    else:
+        sim.run(40)
+    out.update(_state(sim))
+    return out
+
+
+def time_limit_with_full_logs(engine):
+    """compress with a log of 2 rows (every launch ends because it is full) and max_seconds = 0 (cuda only):
+    it must stop after the first launch, mid-protocol, instead of running to the end."""
+    from jamstress.cuda import DeviceBatch
+    from jamstress.cuda import kernels as K
+    from jamstress.protocols import settings_from
+
+    settings = settings_from(**PROTOCOL_SETTINGS[1])
+    sim = js.Simulation(protocol_start(*PROTOCOL_STARTS[1]), js.HertzMindlin(), settings.dt, skin=settings.skin)
+    batch = DeviceBatch([sim], log_capacity=2)
+    batch.compress([settings], [js.HertzMindlin()], max_seconds=0.0)
+    phase = batch.d["sys_int"].copy_to_host()[0, K.I_PHASE]
+    return {"log_rows": np.array(len(batch.logs[0])), "running": np.array(phase in (K.PH_CYCLE_STEP, K.PH_RELAX))}
+
+
 SCENARIOS = {"forces": forces, "rebuilds": rebuilds, "growth": growth, "protocol": protocol,
              "protocol_small_chunks": protocol_small_chunks, "ensemble": ensemble,
+             "overflow_in_rebuild": overflow_in_rebuild, "time_limit_with_full_logs": time_limit_with_full_logs,
              **protocol_suite.scenarios_for("cuda")}  # the backend-parametrised suite's share
 
 

@@ -157,7 +157,7 @@ class TestEngineParity:
 class TestCudaEqualsNumba:
     """The simulated GPU gives the numba engine's bits (except tree-summed log scalars) and ignores chunking."""
 
-    @pytest.mark.parametrize("scenario", ["forces", "rebuilds", "growth", "ensemble"])
+    @pytest.mark.parametrize("scenario", ["forces", "rebuilds", "growth", "ensemble", "overflow_in_rebuild"])
     def test_state_bitwise(self, simulated, on_numba, scenario):
         """``ensemble``: ``run_ensembles(backend="cuda")`` (one GPU batch) writes the numba workers' files."""
         gpu, cpu = simulated[scenario], on_numba(scenario)
@@ -168,6 +168,22 @@ class TestCudaEqualsNumba:
     def test_slots_grew_on_device(self, simulated):
         r = simulated["growth"]
         assert int(r["regrowths"]) >= 2 and int(r["slot_capacity"]) == 3 and int(r["cell_capacity"]) > 1
+
+    def test_slot_overflow_inside_a_rebuild_keeps_the_grid_together(self, simulated):
+        """Disk 0 (thread 0) overflows its one slot inside a rebuild while thread 0 runs ahead after every
+        barrier: every thread still passes every grid barrier of both launches (before the fix the others
+        read the overflow flag that thread 0's rows had just set and left the kernel, 90 vs 91 barriers:
+        on a GPU, a grid that waits forever at the next grid.sync)."""
+        r = simulated["overflow_in_rebuild"]
+        assert int(r["regrowths"]) == 1 and int(r["slot_capacity"]) == 6 and int(r["rebuilds"]) == 1
+        barriers = r["grid_barriers"]
+        assert barriers.shape == (2, 2) and np.all(barriers[:, 0] == barriers[:, 1]) and barriers.min() > 0
+
+    def test_time_limit_holds_while_logs_are_full(self, simulated):
+        """A 2-row log ends every launch; max_seconds = 0 still stops after the first launch, mid-protocol
+        (before the fix: all 26 cycles to the end)."""
+        r = simulated["time_limit_with_full_logs"]
+        assert int(r["log_rows"]) == 1 and bool(r["running"])
 
     def test_protocol_log_and_final_state(self, simulated, on_numba):
         gpu, cpu = simulated["protocol"], on_numba("protocol")

@@ -113,6 +113,7 @@ class DeviceBatch:
         self.growth_margin = growth_margin
         self.regrowths = 0
         self.logs = [[] for _ in sims]
+        self._disk_area = [np.pi * np.sum(sim.radii**2) for sim in sims]  # for the logged packing fraction
         counts = [sim.positions.shape[0] for sim in sims]
         padded = [-(-n // K.BLOCK) * K.BLOCK for n in counts]
         self.first = np.concatenate([[0], np.cumsum(padded)]).astype(np.int64)
@@ -253,7 +254,10 @@ class DeviceBatch:
             if status[K.S_OVERFLOW] or status[K.S_LOG_FULL] or status[K.S_NEED_KICKS]:
                 status[[K.S_OVERFLOW, K.S_NEED_SLOTS, K.S_NEED_CELL, K.S_LOG_FULL, K.S_NEED_KICKS]] = 0
                 self.d["status"].copy_to_device(status)
-            elif status[K.S_ACTIVE] == 0 or (max_seconds is not None and time.perf_counter() - t0 >= max_seconds):
+            if resume:  # the interrupted rebuild is redone before anything else
+                continue
+            # the time is checked after every launch, also those that ended because a log was full
+            if status[K.S_ACTIVE] == 0 or (max_seconds is not None and time.perf_counter() - t0 >= max_seconds):
                 return
 
     def _draw_kicks(self, sys_int) -> None:
@@ -271,12 +275,14 @@ class DeviceBatch:
             sys_int[b, K.I_KICKS_READY] = first + self.kick_capacity
 
     def _drain_logs(self, progress) -> None:
+        """The rows logged since the last drain, all systems in one copy, into ``self.logs``; counts reset."""
         sys_int = self.d["sys_int"].copy_to_host()
         filled = sys_int[:, K.I_LOG_COUNT]
         if not filled.any():
             return
+        log = self.d["log"][:, :int(filled.max())].copy_to_host()
         for b in np.nonzero(filled)[0]:
-            for row in self.d["log"][b, :filled[b]].copy_to_host():
+            for row in log[b, :filled[b]]:
                 entry = self._log_entry(b, row)
                 self.logs[b].append(entry)
                 if progress is not None:
@@ -292,7 +298,7 @@ class DeviceBatch:
         contacts, kept = int(row[K.L_CONTACTS]), int(row[K.L_KEPT])
         kept_contacts = int(row[K.L_LINKS]) // 2
         return {"cycle": int(row[K.L_CYCLE]), "md_steps": int(row[K.L_MD_STEPS]),
-                "packing_fraction": float(np.pi * np.sum(sim.radii**2) / (bx * by)),
+                "packing_fraction": float(self._disk_area[b] / (bx * by)),
                 "pressure": float(row[K.L_VIRIAL] / (2.0 * bx * by)), "z": 2.0 * contacts / n,
                 "z_mechanical": 2.0 * kept_contacts / kept if kept else 0.0, "rattler_fraction": 1.0 - kept / n,
                 "sliding_fraction": int(row[K.L_SLIDING]) / contacts if contacts else 0.0,
@@ -337,6 +343,8 @@ class DeviceBatch:
         """The protocol of protocols.Compressor for every system (its own settings and target model) until done
         (or until ``max_seconds``, for timing). Per-cycle logs land in ``self.logs``; ``progress(system, row)``
         is called for each row."""
+        if max_seconds is not None and not (isinstance(max_seconds, (int, float)) and max_seconds >= 0):
+            raise fail("max_seconds", max_seconds, "must be a non-negative number of seconds or None")
         self._allocate_protocol_arrays(agitated=any(s.protocol == "agitated" for s in settings),
                                        settling=any(s.settle for s in settings))
         self._kick_rngs = {b: np.random.default_rng(s.seed) for b, s in enumerate(settings) if s.protocol == "agitated"}

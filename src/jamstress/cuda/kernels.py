@@ -703,7 +703,9 @@ def advance(n_steps, resume_at_rebuild, status, sys_int, sys_real, system, pos, 
             grid.sync()
             _rebuild_bin(status, sys_int, sys_real, system, pos, cell_count, cell_members)
             grid.sync()
-            if status[S_OVERFLOW] != 0:
+            # S_NEED_CELL, not S_OVERFLOW: _rebuild_rows below may set S_OVERFLOW before a slower block
+            # reads it here; that block would leave while the others wait at the next grid.sync (a hang)
+            if status[S_NEED_CELL] != 0:
                 break
             _rebuild_rows(status, sys_int, sys_real, system, pos, radius, pos_build, nbr, nbr_count, spring,
                           new_nbr, new_spring, cell_count, cell_members)
