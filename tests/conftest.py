@@ -27,6 +27,18 @@ def dense():
     return overlapping_packing()
 
 
+# ---------------------------------------------------------------- the sm_90 compile (test_cuda_compile.py)
+compile_reports = []  # one line per kernel: target, FMA count, ptxas registers and spills
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Print what the cuda_compile check compiled (registers, spills), so that CI's log shows it."""
+    if compile_reports:
+        terminalreporter.write_sep("-", "cuda_compile: jamstress.cuda kernels compiled without a GPU")
+        for line in compile_reports:
+            terminalreporter.write_line(line)
+
+
 # ---------------------------------------------------------------- the CUDA-simulator scenarios (test_cuda.py)
 _simulator = {}
 

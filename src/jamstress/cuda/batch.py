@@ -202,11 +202,8 @@ class DeviceBatch:
         return int(self.d["cell_members"].shape[1])
 
     def _kernel_args(self):
-        names = ("status", "sys_int", "sys_real", "system", "pos", "vel", "omega", "force", "torque", "radius",
-                 "mass", "inertia", "kick_v", "kick_w", "pos_build", "nbr", "nbr_count", "spring", "pair_force",
-                 "new_nbr", "new_spring", "touching", "cell_count", "cell_members", "cell_system", "part",
-                 "partial", "log", "kick_noise", "snap_particle", "snap_nbr", "snap_pair")
-        return [self.d[name] for name in names]
+        """The device arrays of ``advance`` after its two scalars, in the order of kernels.ADVANCE_ARGS."""
+        return [self.d[name] for name, _, _ in K.ADVANCE_ARGS[2:]]
 
     def _grow(self, need_slots: int, need_cell: int) -> None:
         """Reallocate neighbor slots (keeping the rows) and/or cell slots after an overflow flagged on the device."""

@@ -30,6 +30,9 @@ from numba import config, cuda, float64
 from ..contact_law import hertz_mindlin_pair
 from ..geometry import min_image as _min_image
 from ..neighbors import rebuild_threshold, wrap_coordinate
+from .compat import prepare_numba_cuda
+
+prepare_numba_cuda()  # before anything compiles: numba-cuda's first compile fails under numpy >= 2.5 otherwise
 
 # threads per block; every block holds particles of one system. The simulator runs each thread
 # as a Python thread, so it gets small blocks (results do not depend on the block size except
@@ -677,6 +680,20 @@ def _prepare_remeasure(sys_int):
 
 
 # ---------------------------------------------------------------------------------------- the kernel
+# the arguments of ``advance`` in order, as (name, dtype, ndim): batch.py passes its device arrays by
+# these names, ptx.py compiles the kernel from these types without a GPU
+ADVANCE_ARGS = (
+    ("n_steps", "int64", 0), ("resume_at_rebuild", "int64", 0), ("status", "int64", 1), ("sys_int", "int64", 2),
+    ("sys_real", "float64", 2), ("system", "int32", 1), ("pos", "float64", 2), ("vel", "float64", 2),
+    ("omega", "float64", 1), ("force", "float64", 2), ("torque", "float64", 1), ("radius", "float64", 1),
+    ("mass", "float64", 1), ("inertia", "float64", 1), ("kick_v", "float64", 1), ("kick_w", "float64", 1),
+    ("pos_build", "float64", 2), ("nbr", "int32", 2), ("nbr_count", "int32", 1), ("spring", "float64", 3),
+    ("pair_force", "float64", 3), ("new_nbr", "int32", 2), ("new_spring", "float64", 3), ("touching", "int8", 2),
+    ("cell_count", "int32", 1), ("cell_members", "int32", 2), ("cell_system", "int32", 1), ("part", "float64", 2),
+    ("partial", "float64", 2), ("log", "float64", 3), ("kick_noise", "float64", 3), ("snap_particle", "float64", 2),
+    ("snap_nbr", "int32", 2), ("snap_pair", "float64", 3))
+
+
 @cuda.jit
 def advance(n_steps, resume_at_rebuild, status, sys_int, sys_real, system, pos, vel, omega, force, torque,
             radius, mass, inertia, kick_v, kick_w, pos_build, nbr, nbr_count, spring, pair_force, new_nbr,
