@@ -4,33 +4,43 @@ Writes gpu_verify.json and gpu_verify.md to $OUT (or --out), rewritten after eve
 a run cut short still leaves what it measured. Sections start only while the time budget
 (--budget seconds, default 480 = a 9-minute device call minus start-up) leaves room for them.
 
-1. versions (numba, numba-cuda), card, CPU cores;
-2. parity with the CPU engine at N = 16000 after 1 and 1000 steps (max relative error of forces,
-   torques, positions; GPU compilers contract a·b + c into FMA, so the last bits may differ);
-3. run-to-run identity of two GPU runs (bitwise);
-4. particle-steps/s of one N = 16000 system, a batch of 64 × 16000 and one N = 10⁶ system, and
+1. versions (numpy, numba, numba-cuda), card, CPU cores: printed at once, before anything compiles;
+2. the compiled ``advance`` kernel on this card: registers, local memory, shared memory, the
+   cooperative block cap (blocks that can be resident at once) and the occupancy it gives; JIT time;
+3. parity with the CPU engine at N = 16000 after 1 and 1000 steps (max relative error of forces,
+   torques, positions), asserted against PARITY_TOLERANCE: NVVM contracts a·b + c into FMA
+   (fma.rn.f64, one rounding instead of two), so the GPU's bits differ from the CPU's from the
+   first step; on the simulator (no FMA) the tolerance is zero;
+4. run-to-run identity of two GPU runs (bitwise);
+5. particle-steps/s of one N = 16000 system, a batch of 64 × 16000 and one N = 10⁶ system, and
    of the numba CPU engine on all of this machine's cores (timed over fewer steps);
-5. the frictional protocol (paper settings) for 60 s from a dilute start, 1 system then 64:
+6. the frictional protocol (paper settings) for 60 s from a dilute start, 1 system then 64:
    cycles/s and the time per sample extrapolated to the issue's 2.5·10⁴ cycles (a lower bound:
    the dilute cycles timed here are the cheapest ones).
+
+Exit status 1 when a section failed (its error is in the table), 0 otherwise.
 
     python benchmarks/gpu_verify.py [--out DIR] [--budget 480]
     NUMBA_ENABLE_CUDASIM=1 python benchmarks/gpu_verify.py --smoke --out /tmp/x   # logic check, tiny sizes
 """
 
-import argparse
-import importlib.metadata
-import json
-import os
 import time
-import traceback
-from pathlib import Path
 
-import numba
-import numpy as np
+PROCESS_START = time.perf_counter()  # the budget counts from here: imports and numba's CPU JIT included
 
-import jamstress as js
-from jamstress.cuda import DeviceBatch
+import argparse  # noqa: E402
+import importlib.metadata  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import sys  # noqa: E402
+import traceback  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jamstress as js  # noqa: E402
+from jamstress.cuda import DeviceBatch  # noqa: E402
 
 SIZES = {
     "full": dict(n=16000, batch=64, big=1_000_000, parity_steps=1000, gpu_steps=2000, batch_steps=300,
@@ -40,6 +50,12 @@ SIZES = {
                   cpu_big_steps=2, protocol_seconds=1.0, protocol_batch=2, protocol_chunk=4),
 }
 FULL_PROTOCOL_CYCLES = 25_000  # the issue's estimate for the paper's protocol at N = 16000
+# largest relative differences from the CPU engine that FMA contraction explains (forces and torques
+# relative to their largest value, positions to the box): after one step the contracted roundings alone
+# (a few ulp per pair term, ~1e-14 of max|F|); after many steps what they grow to in this strongly
+# damped packing. A wrong force term gives O(1). The simulator does not contract: zero there.
+PARITY_TOLERANCE = {"1": {"force_rel": 1e-11, "torque_rel": 1e-11, "position_rel_box": 1e-14},
+                    "many": {"force_rel": 1e-6, "torque_rel": 1e-6, "position_rel_box": 1e-9}}
 MODEL = js.HertzMindlin(kn=2e5, gamma_n=5000.0, mu=0.5, lever_arm="seed")
 DT = 5e-5
 
@@ -86,6 +102,33 @@ def section_info(size, out):
     out.update(versions=versions, card=name, compute_capability=capability,
                simulator=bool(numba.config.ENABLE_CUDASIM), cpu_cores=os.cpu_count(),
                numba_threads=numba.config.NUMBA_NUM_THREADS)
+    print(f"gpu_verify: {name} {capability}, " + ", ".join(f"{k} {v}" for k, v in versions.items())
+          + f", {os.cpu_count()} CPU cores", flush=True)
+
+
+def section_kernel(size, out):
+    """The ``advance`` kernel as compiled for this card (JIT included): registers, memory, cooperative cap."""
+    from numba import cuda
+
+    from jamstress.cuda import kernels as K
+
+    out["block"] = K.BLOCK
+    if numba.config.ENABLE_CUDASIM:
+        out["note"] = "simulator: nothing is compiled (python -m jamstress.cuda.ptx compiles for sm_90 without a GPU)"
+        return
+    batch = DeviceBatch([cpu_simulation(dense_packing(size["n"], seed=1))])
+    args = [np.int64(0), np.int64(0)] + batch._kernel_args()
+    t = time.perf_counter()
+    kernel = K.advance.compile(tuple(numba.typeof(a) for a in args))
+    out["compile_s"] = time.perf_counter() - t
+    device = cuda.get_current_device()
+    cap = kernel.max_cooperative_grid_blocks(K.BLOCK)
+    sms = device.MULTIPROCESSOR_COUNT
+    out.update(registers_per_thread=kernel.regs_per_thread, local_bytes_per_thread=kernel.local_mem_per_thread,
+               shared_bytes_per_block=kernel.shared_mem_per_block, cooperative_block_cap=cap, multiprocessors=sms,
+               resident_blocks_per_sm=cap / sms,
+               occupancy=cap * K.BLOCK / (sms * device.MAX_THREADS_PER_MULTI_PROCESSOR),
+               blocks_for_one_system=-(-size["n"] // K.BLOCK))
 
 
 def section_parity(size, out):
@@ -96,21 +139,33 @@ def section_parity(size, out):
     batch = DeviceBatch([gpu])
     t = time.perf_counter()
     batch.run(1)
-    out["first_launch_s (compile)"] = time.perf_counter() - t
+    out["first_launch_s"] = time.perf_counter() - t
     batch.download()
     cpu.run(1)
+    out["n"] = n
+    out["fma_note"] = ("NVVM contracts a*b + c into fma.rn.f64 (one rounding, not two): the GPU's bits differ "
+                       "from the CPU's from the first step; the tolerance bounds what that explains")
+    exceeded = []
     for label, done in (("1", 1), (str(steps), steps)):
         if done > 1:
             cpu.run(steps - 1)
             batch.run(steps - 1)
             batch.download()
-        out[f"after_{label}_steps"] = {
-            "force_rel": relative_error(gpu.forces, cpu.forces), "torque_rel": relative_error(gpu.torques, cpu.torques),
-            "position_rel_box": position_error(gpu.positions, cpu.positions, cpu.box),
-            "bitwise_forces": bool(np.array_equal(gpu.forces, cpu.forces)),
-            "rebuilds_cpu_gpu": [cpu.rebuilds, gpu.rebuilds]}
-    out["n"] = n
+        errors = {"force_rel": relative_error(gpu.forces, cpu.forces),
+                  "torque_rel": relative_error(gpu.torques, cpu.torques),
+                  "position_rel_box": position_error(gpu.positions, cpu.positions, cpu.box)}
+        tolerance = {k: 0.0 for k in errors} if numba.config.ENABLE_CUDASIM else \
+            PARITY_TOLERANCE["1" if done == 1 else "many"]
+        out[f"after_{label}_steps"] = {**errors, "bitwise_forces": bool(np.array_equal(gpu.forces, cpu.forces)),
+                                       "rebuilds_cpu_gpu": [cpu.rebuilds, gpu.rebuilds]}
+        out[f"tolerance_after_{label}_steps"] = tolerance
+        exceeded += [f"{k} = {v:.3g} > {tolerance[k]:.3g} after {label} steps" for k, v in errors.items()
+                     if not v <= tolerance[k]]
     out["contacts_per_particle"] = 2 * len(cpu.contacts) / n
+    out["within_tolerance"] = not exceeded
+    if exceeded:  # the section fails (exit status 1); the identity section still compares the runs
+        out["error"] = "AssertionError: GPU differs from the CPU engine by more than FMA contraction explains: " + \
+            "; ".join(exceeded)
     return gpu
 
 
@@ -166,15 +221,16 @@ def section_throughput(size, out, deadline):
                                         "speedup": rate / cpu_big}
 
 
-def section_protocol(size, out, systems):
+def section_protocol(size, out, systems, deadline):
     settings = js.CompressSettings(protocol="frictional")  # paper: strain 2e-5, |F|, |τ| < 1e-7, P = 72
     model = js.HertzMindlin()
     sims = [js.Simulation(js.Packing.random(n=size["n"], packing_fraction=0.3, seed=100 + k), model, settings.dt)
             for k in range(systems)]
     batch = DeviceBatch(sims)
     t = time.perf_counter()
-    batch.compress([settings] * systems, [model] * systems, chunk_steps=size["protocol_chunk"],
-                   max_seconds=size["protocol_seconds"])
+    seconds = size["protocol_seconds"] if size is SIZES["smoke"] else \
+        max(1.0, min(size["protocol_seconds"], deadline - t - 15))  # the set-up may have used the margin
+    batch.compress([settings] * systems, [model] * systems, chunk_steps=size["protocol_chunk"], max_seconds=seconds)
     elapsed = time.perf_counter() - t
     cycles = [len(log) for log in batch.logs]
     steps = [sum(row["md_steps"] for row in log) for log in batch.logs]
@@ -216,7 +272,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     size = SIZES["smoke" if a.smoke else "full"]
-    start = time.perf_counter()
+    start = PROCESS_START
     deadline = start + a.budget
     record = {"mode": "smoke" if a.smoke else "full", "sizes": dict(size)}
 
@@ -239,16 +295,20 @@ def main(argv=None):
         return result
 
     run("info", 5, section_info)
+    run("kernel", 60, section_kernel)
     first_gpu = run("parity", 60, section_parity)
     if first_gpu is not None:
         run("identity", 20, section_identity, first_gpu)
     run("throughput", 60, section_throughput, deadline)
     for systems in (1, size["protocol_batch"]):
-        run(f"protocol_{systems}", size["protocol_seconds"] + 30 + systems, section_protocol, systems)
+        run(f"protocol_{systems}", size["protocol_seconds"] + 30 + systems, section_protocol, systems, deadline)
     record["total_s"] = time.perf_counter() - start
+    failed = [name for name, values in record.items() if isinstance(values, dict) and "error" in values]
+    record["failed_sections"] = failed
     write(a.out, record)
     print((a.out / "gpu_verify.md").read_text())
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -264,11 +264,15 @@ def test_gpu_verify_smoke(tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     record = json.loads((tmp_path / "gpu_verify.json").read_text())
     assert (tmp_path / "gpu_verify.md").read_text().startswith("| section |")
-    sections = ("info", "parity", "identity", "throughput", "protocol_1", "protocol_2")
+    sections = ("info", "kernel", "parity", "identity", "throughput", "protocol_1", "protocol_2")
     assert not [name for name in sections if "error" in record[name] or "skipped" in record[name]]
+    assert record["failed_sections"] == [] and run.stdout.startswith("gpu_verify: CUDA simulator")
+    assert record["info"]["versions"]["numpy"] == np.__version__
     for steps in ("1", "5"):
         parity = record["parity"][f"after_{steps}_steps"]
         assert parity["force_rel"] == 0.0 and parity["torque_rel"] == 0.0 and parity["position_rel_box"] == 0.0
+        assert set(record["parity"][f"tolerance_after_{steps}_steps"].values()) == {0.0}  # no FMA on the simulator
+    assert record["parity"]["within_tolerance"] and "FMA" in record["parity"]["fma_note"]
     assert all(record["identity"]["bitwise_identical"].values())
     assert record["throughput"]["single_40"]["gpu_particle_steps_per_s"] > 0
     assert record["protocol_2"]["cycles_per_system"] >= 1 and record["protocol_2"]["packing_fraction_reached"] > 0.3

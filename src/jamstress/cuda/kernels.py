@@ -9,7 +9,9 @@ order, and per slot the tangential spring seen from p and the pair force on p.
 Forces: thread p evaluates ``hertz_mindlin_pair(p, j)`` over its slots in ascending j and sums.
 The contact law is antisymmetric in floating point (each of its operations is symmetric in i, j
 or an exact negation), so these are the CPU engine's gather terms in the CPU engine's order: the
-same bits, without atomics (a GPU compiler that contracts a·b + c into FMA changes the last bits).
+same bits, without atomics. On a GPU, NVVM contracts a·b + c into FMA (one rounding instead of
+two: the last bits differ from the CPU's); each contraction is then still symmetric in i, j or an
+exact negation (the rolling term w_r is a min + max of its two products, which nothing contracts).
 
 One step of ``advance``, phases separated by grid-wide barriers: first half kick, drift and the
 skin test; neighbor rebuild of the systems that need it (wrap, cell binning, sorted rows, springs
