@@ -55,7 +55,7 @@ def hertz_mindlin_pair(dx, dy, dvx, dvy, wi, wj, ri, rj, mi, mj, sx, sy,
     else:
         arm_i = ri - 0.5 * delta
         arm_j = rj - 0.5 * delta
-    wr = (min(arm_i * wi, arm_j * wj) + max(arm_i * wi, arm_j * wj)) * rinv  # i,j-symmetric: no FMA on a GPU
+    wr = (arm_i * wi + arm_j * wj) * rinv
 
     # normal force: Hertz contact + normal velocity damping, times √(δ R*)
     meff = mi * mj / (mi + mj)

@@ -6,12 +6,13 @@ system only (padding slots have ``system = -1``). Per particle p: fixed neighbor
 ``nbr[p, :nbr_count[p]]`` listing *all* partners within R_p + R_j + skin in ascending index
 order, and per slot the tangential spring seen from p and the pair force on p.
 
-Forces: thread p evaluates ``hertz_mindlin_pair(p, j)`` over its slots in ascending j and sums.
-The contact law is antisymmetric in floating point (each of its operations is symmetric in i, j
-or an exact negation), so these are the CPU engine's gather terms in the CPU engine's order: the
-same bits, without atomics. On a GPU, NVVM contracts a·b + c into FMA (one rounding instead of
-two: the last bits differ from the CPU's); each contraction is then still symmetric in i, j or an
-exact negation (the rolling term w_r is a min + max of its two products, which nothing contracts).
+Forces: thread p evaluates each pair of its slots as the CPU engine's half list does,
+``hertz_mindlin_pair(min(p, j), max(p, j))``, negated where p is the higher index, over its slots
+in ascending j, and sums: the CPU engine's gather terms in the CPU engine's order, the same bits,
+without atomics. On a GPU, NVVM contracts a·b + c into FMA (one rounding instead of two), so the
+last bits differ from the CPU's; both threads of a pair still get the same term, exactly negated
+(evaluating the pair as (p, j) from both sides would not: w_r = arm_i·w_i + arm_j·w_j contracts
+into an FMA that is not symmetric in i, j).
 
 One step of ``advance``, phases separated by grid-wide barriers: first half kick, drift and the
 skin test; neighbor rebuild of the systems that need it (wrap, cell binning, sorted rows, springs
@@ -301,19 +302,24 @@ def _forces(status, sys_int, sys_real, system, pos, vel, omega, force, torque, r
             tq = 0.0
             for s in range(nbr_count[p]):
                 j = nbr[p, s]
-                dx = min_image(pos[p, 0] - pos[j, 0], box_x)
-                dy = min_image(pos[p, 1] - pos[j, 1], box_y)
-                touching, f_x, f_y, t_p, t_j, s_x, s_y = pair_law(
-                    dx, dy, vel[p, 0] - vel[j, 0], vel[p, 1] - vel[j, 1], omega[p], omega[j],
-                    radius[p], radius[j], mass[p], mass[j], spring[p, s, 0], spring[p, s, 1],
+                # the pair as the CPU's half list evaluates it, lower index first, negated for the higher
+                # one: both threads of a pair get the same bits whatever the compiler contracts into FMA
+                lo = min(p, j)
+                hi = max(p, j)
+                sign = 1.0 if p < j else -1.0
+                dx = min_image(pos[lo, 0] - pos[hi, 0], box_x)
+                dy = min_image(pos[lo, 1] - pos[hi, 1], box_y)
+                touching, f_x, f_y, t_lo, t_hi, s_x, s_y = pair_law(
+                    dx, dy, vel[lo, 0] - vel[hi, 0], vel[lo, 1] - vel[hi, 1], omega[lo], omega[hi],
+                    radius[lo], radius[hi], mass[lo], mass[hi], sign * spring[p, s, 0], sign * spring[p, s, 1],
                     kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
-                spring[p, s, 0] = s_x
-                spring[p, s, 1] = s_y
-                pair_force[p, s, 0] = f_x
-                pair_force[p, s, 1] = f_y
-                fx += f_x
-                fy += f_y
-                tq += t_p
+                spring[p, s, 0] = sign * s_x
+                spring[p, s, 1] = sign * s_y
+                pair_force[p, s, 0] = sign * f_x
+                pair_force[p, s, 1] = sign * f_y
+                fx += sign * f_x
+                fy += sign * f_y
+                tq += t_lo if p < j else t_hi
             force[p, 0] = fx
             force[p, 1] = fy
             torque[p] = tq
