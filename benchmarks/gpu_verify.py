@@ -18,7 +18,10 @@ a run cut short still leaves what it measured. Sections start only while the tim
    cycles/s and the time per sample extrapolated to the issue's 2.5·10⁴ cycles (a lower bound:
    the dilute cycles timed here are the cheapest ones).
 
-Exit status 1 when a section failed (its error is in the table), 0 otherwise.
+Exit status 1 when a section failed (its error is in the table), 0 otherwise. The default budget fits
+one 9-minute device call with the wheel install before it (../shared/gpu/README.md); ``pytest -m gpu``
+(about two more minutes with its JIT, not measured on a GPU yet) goes in a second call, or give both one
+call with ``--budget 360``. Rehearse first without a GPU: ``python benchmarks/gpu_rehearsal.py``.
 
     python benchmarks/gpu_verify.py [--out DIR] [--budget 480]
     NUMBA_ENABLE_CUDASIM=1 python benchmarks/gpu_verify.py --smoke --out /tmp/x   # logic check, tiny sizes

@@ -272,7 +272,7 @@ def test_gpu_verify_smoke(tmp_path):
         parity = record["parity"][f"after_{steps}_steps"]
         assert parity["force_rel"] == 0.0 and parity["torque_rel"] == 0.0 and parity["position_rel_box"] == 0.0
         assert set(record["parity"][f"tolerance_after_{steps}_steps"].values()) == {0.0}  # no FMA on the simulator
-    assert record["parity"]["within_tolerance"] and "FMA" in record["parity"]["fma_note"]
+    assert record["parity"]["within_tolerance"] and "fma.rn.f64" in record["parity"]["fma_note"]
     assert all(record["identity"]["bitwise_identical"].values())
     assert record["throughput"]["single_40"]["gpu_particle_steps_per_s"] > 0
     assert record["protocol_2"]["cycles_per_system"] >= 1 and record["protocol_2"]["packing_fraction_reached"] > 0.3
