@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 
 UNAVAILABLE = 77  # exit status: the toolchain is missing (automake's "skipped")
-MISSING = (("libnvrtc", "NVRTC"), ("nvrtc", "NVRTC"), ("libnvvm", "NVVM"), ("nvvm", "NVVM"))
+MISSING = (("nvrtc", "NVRTC"), ("nvvm", "NVVM"))  # words of numba-cuda's "library not found" errors
 
 
 class ToolchainMissing(RuntimeError):
@@ -117,13 +117,9 @@ def ptxas_report(ptx: str, arch: str) -> dict | None:
     if run.returncode != 0:
         raise RuntimeError(f"ptxas failed: {text.strip()[-2000:]}")
     numbers = {"registers": r"Used (\d+) registers", "stack_bytes": r"(\d+) bytes stack frame",
-               "spill_store_bytes": r"(\d+) bytes spill stores", "spill_load_bytes": r"(\d+) bytes spill loads",
-               "shared_bytes": r"(\d+) bytes smem"}
-    report = {}
-    for key, pattern in numbers.items():
-        found = re.search(pattern, text)
-        report[key] = int(found.group(1)) if found else (0 if key == "shared_bytes" else None)
-    return report
+               "spill_store_bytes": r"(\d+) bytes spill stores", "spill_load_bytes": r"(\d+) bytes spill loads"}
+    found = {key: re.search(pattern, text) for key, pattern in numbers.items()}
+    return {key: int(match.group(1)) if match else None for key, match in found.items()}
 
 
 def report(arch: str = "sm_90") -> dict:
