@@ -13,6 +13,8 @@ import math
 import numba
 import numpy as np
 
+from ._jit import njit_variant
+
 LEVER_SEED = 0  # |r_ij|/2 for both disks (exact angular momentum; the seed paper's τ_ij)
 LEVER_LAMMPS = 1  # R_i and R_j
 LEVER_CONTACT = 2  # R_i − δ/2 and R_j − δ/2 (LIGGGHTS)
@@ -131,3 +133,9 @@ def spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, kt, gamma_t, lever):
     xi[root == 0] = 0.0
     xi -= (np.sum(xi * d, axis=1) / (r * r))[:, None] * d
     return xi
+
+
+# the same law inlined at numba-IR level into the CPU engine's vectorised dense kernel: with
+# error_model="numpy" (a division by zero gives inf, as in C, instead of raising) its branches
+# become selects and LLVM evaluates four pairs per AVX2 instruction; the same bits as pair_law_cpu
+pair_law_inline = njit_variant(hertz_mindlin_pair, "pair_law_inline", inline="always", error_model="numpy")

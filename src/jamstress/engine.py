@@ -15,7 +15,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import njit_variant
-from .contact_law import pair_law_cpu
+from .contact_law import pair_law_cpu, pair_law_inline
 from .geometry import min_image as _min_image
 from .neighbors import (build_pairs, build_pairs_serial, rebuild_threshold,  # noqa: F401
                         transfer_history, transfer_history_serial, transpose_pairs, wrap_positions)
@@ -102,60 +102,120 @@ def _kick_drift_impl(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_bui
     return worst
 
 
+PAIR_BLOCK = 128  # candidate pairs per vectorised block of the serial dense kernel (its scratch stays in L1; measured)
+
+
 @numba.njit(cache=True)
+def pair_scratch(row_start):
+    """Scratch of ``_forces_and_kick_serial``: values (18, C) and pair indices (3, C), with C ≥ PAIR_BLOCK
+    and ≥ the longest row of the list ``row_start``."""
+    longest = 0
+    for i in range(row_start.shape[0] - 1):
+        longest = max(longest, row_start[i + 1] - row_start[i])
+    width = max(PAIR_BLOCK, longest)
+    return np.empty((18, width)), np.empty((3, width), np.int64)
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, gamma_n,
                             gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
-                            keep, damped):
-    """Serial fused pass: pair forces scattered to both particles, then each particle's second half kick.
+                            keep, damped, values, slots):
+    """Serial dense pass: pair forces scattered to both particles, then each particle's second half kick.
 
-    Rows run in ascending i, so particle p receives its pairs (i, p), i < p, in ascending i before
-    its own row adds (p, j), j > p, in ascending j: the same sums, bit for bit, as ``gather``. After
-    row p no later row reads p (rows i > p only see partners j > i), so p is kicked right away.
-    Per-pair torques are not stored (only the threaded gather reads them). With ``damped``, each
-    kicked v and ω is multiplied by ``keep`` = e^{−γ dt}. Returns (max |F|², max |τ|).
+    Rows run in ascending i, in blocks of whole rows with at most C = values.shape[1] candidate
+    pairs. Per block: (a) every candidate pair is tested for contact; a pair apart gets the zeros
+    the law would return, a touching pair's inputs are packed into ``values`` rows 0–11 and its
+    (k, i, j) into ``slots``; (b) the contact law runs over the packed pairs (inlined, branch-free:
+    LLVM vectorises it); (c) the results are scattered in pair order, then the block's particles
+    are kicked. Particle p receives its pairs (i, p), i < p, in ascending i before its own row adds
+    (p, j), j > p, in ascending j: the same sums, bit for bit, as ``gather``, and no later row
+    reads p, so p is kicked as soon as its block is done. Per-pair torques are not stored (only the
+    threaded gather reads them). With ``damped``, each kicked v and ω is multiplied by ``keep`` =
+    e^{−γ dt}. Returns (max |F|², max |τ|).
     """
     n = pos.shape[0]
+    cap = values.shape[1]
     force[:, :] = 0.0
     torque[:] = 0.0
     f2 = 0.0
     t1 = 0.0
-    for i in range(n):
-        for k in range(row_start[i], row_start[i + 1]):
-            j = partner[k]
-            dx = _min_image(pos[i, 0] - pos[j, 0], box[0])
-            dy = _min_image(pos[i, 1] - pos[j, 1], box[1])
-            radsum = radii[i] + radii[j]
-            if dx * dx + dy * dy >= radsum * radsum:  # apart: what the pair law returns, without the call
-                touch[k] = False
-                pair_force[k, 0] = 0.0
-                pair_force[k, 1] = 0.0
-                spring[k, 0] = 0.0
-                spring[k, 1] = 0.0
-                continue
-            t, fx, fy, ti, tj, sx, sy = pair_law_cpu(
-                dx, dy, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], omega[i], omega[j],
-                radii[i], radii[j], mass[i], mass[j], spring[k, 0], spring[k, 1],
+    lx = box[0]
+    ly = box[1]
+    i = 0
+    while i < n:
+        first = i
+        m = 0
+        while i < n and m + row_start[i + 1] - row_start[i] <= cap:  # (a) pack whole rows
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            ri = radii[i]
+            for k in range(row_start[i], row_start[i + 1]):
+                j = partner[k]
+                dx = _min_image(xi - pos[j, 0], lx)
+                dy = _min_image(yi - pos[j, 1], ly)
+                radsum = ri + radii[j]
+                if dx * dx + dy * dy >= radsum * radsum:  # apart: what the pair law returns
+                    touch[k] = False
+                    pair_force[k, 0] = 0.0
+                    pair_force[k, 1] = 0.0
+                    spring[k, 0] = 0.0
+                    spring[k, 1] = 0.0
+                    continue
+                values[0, m] = dx
+                values[1, m] = dy
+                values[2, m] = vel[i, 0] - vel[j, 0]
+                values[3, m] = vel[i, 1] - vel[j, 1]
+                values[4, m] = omega[i]
+                values[5, m] = omega[j]
+                values[6, m] = ri
+                values[7, m] = radii[j]
+                values[8, m] = mass[i]
+                values[9, m] = mass[j]
+                values[10, m] = spring[k, 0]
+                values[11, m] = spring[k, 1]
+                slots[0, m] = k
+                slots[1, m] = i
+                slots[2, m] = j
+                m += 1
+            i += 1
+        for q in range(m):  # (b) the law over the packed pairs
+            _, fx, fy, ti, tj, sx, sy = pair_law_inline(
+                values[0, q], values[1, q], values[2, q], values[3, q], values[4, q], values[5, q],
+                values[6, q], values[7, q], values[8, q], values[9, q], values[10, q], values[11, q],
                 kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
-            touch[k] = t
+            values[12, q] = fx
+            values[13, q] = fy
+            values[14, q] = ti
+            values[15, q] = tj
+            values[16, q] = sx
+            values[17, q] = sy
+        for q in range(m):  # (c) scatter in pair order
+            k = slots[0, q]
+            a = slots[1, q]
+            b = slots[2, q]
+            fx = values[12, q]
+            fy = values[13, q]
+            touch[k] = True
             pair_force[k, 0] = fx
             pair_force[k, 1] = fy
-            spring[k, 0] = sx
-            spring[k, 1] = sy
-            force[i, 0] += fx
-            force[i, 1] += fy
-            torque[i] += ti
-            force[j, 0] -= fx
-            force[j, 1] -= fy
-            torque[j] += tj
-        vel[i, 0] += kick_v[i] * force[i, 0]
-        vel[i, 1] += kick_v[i] * force[i, 1]
-        omega[i] += kick_w[i] * torque[i]
-        if damped:
-            vel[i, 0] *= keep
-            vel[i, 1] *= keep
-            omega[i] *= keep
-        f2 = max(f2, force[i, 0] * force[i, 0] + force[i, 1] * force[i, 1])
-        t1 = max(t1, abs(torque[i]))
+            spring[k, 0] = values[16, q]
+            spring[k, 1] = values[17, q]
+            force[a, 0] += fx
+            force[a, 1] += fy
+            torque[a] += values[14, q]
+            force[b, 0] -= fx
+            force[b, 1] -= fy
+            torque[b] += values[15, q]
+        for p in range(first, i):
+            vel[p, 0] += kick_v[p] * force[p, 0]
+            vel[p, 1] += kick_v[p] * force[p, 1]
+            omega[p] += kick_w[p] * torque[p]
+            if damped:
+                vel[p, 0] *= keep
+                vel[p, 1] *= keep
+                omega[p] *= keep
+            f2 = max(f2, force[p, 0] * force[p, 0] + force[p, 1] * force[p, 1])
+            t1 = max(t1, abs(torque[p]))
     return f2, t1
 
 
@@ -354,6 +414,7 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
     v_bound2 = 0.0
     left = 0
     deferred = False  # the inactive particles still owe the second half kick of the last step
+    values, slots = pair_scratch(row_start)
     for _ in range(n_steps):
         if sparse and left == 0:
             if deferred:
@@ -380,6 +441,7 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
             pair_torque = np.empty((partner.shape[0], 2))
             touch = np.empty(partner.shape[0], np.bool_)
             rebuilds += 1
+            values, slots = pair_scratch(row_start)
             n_active = n  # the new pair slots are all evaluated once, then the active set is reselected
             left = 1
         if sparse and 2 * n_active < n:
@@ -399,7 +461,7 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
         else:
             f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt,
                                              gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
-                                             force, torque, kick_v, kick_w, keep, damped)
+                                             force, torque, kick_v, kick_w, keep, damped, values, slots)
         done += 1
         left -= 1
         if force_tol > 0.0 and f2 < tol2 and t1 < force_tol:
