@@ -74,7 +74,8 @@ def growth(engine):
     model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
     sim = js.Simulation(p, model, dt=2e-4, check_dt=False, skin=0.05)
     out = {"initial_need": np.array(int(np.bincount(np.concatenate([
-        np.repeat(np.arange(p.n), np.diff(sim._row_start)), sim._partner]), minlength=p.n).max()))}
+        np.repeat(np.arange(p.n), np.diff(sim.engine_state.pairs.row_start)), sim.engine_state.pairs.partner]),
+        minlength=p.n).max()))}
     if engine == "cuda":
         from jamstress.cuda import DeviceBatch
 
@@ -87,7 +88,8 @@ def growth(engine):
         sim.run(60)
     out.update(_state(sim))
     out["max_row"] = np.array(int(np.bincount(np.concatenate([
-        np.repeat(np.arange(p.n), np.diff(sim._row_start)), sim._partner]), minlength=p.n).max()))
+        np.repeat(np.arange(p.n), np.diff(sim.engine_state.pairs.row_start)), sim.engine_state.pairs.partner]),
+        minlength=p.n).max()))
     return out
 
 

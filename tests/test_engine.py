@@ -184,7 +184,7 @@ def test_spring_reset_when_pair_separates():
     assert np.any(sim.contacts.spring != 0)
     sim.run(4000)
     assert len(sim.contacts) == 0
-    assert np.all(sim._spring == 0.0)
+    assert np.all(sim.engine_state.pairs.spring == 0.0)
 
 
 def test_history_survives_neighbor_rebuilds():
@@ -255,10 +255,12 @@ def test_affine_deformation_keeps_neighbor_list_valid():
 
 def _touching_now(sim):
     """Pairs of the engine's list that overlap at the current (deformed) positions."""
-    rows = np.repeat(np.arange(len(sim.radii)), np.diff(sim._row_start))
-    d = naive.min_image(sim.positions[rows] - sim.positions[sim._partner], sim.box)
-    touching = np.hypot(d[:, 0], d[:, 1]) < sim.radii[rows] + sim.radii[sim._partner]
-    return {(int(i), int(j)) for i, j in zip(rows[touching], sim._partner[touching])}
+    s, order = sim.engine_state, sim.engine_order
+    rows = np.repeat(np.arange(len(s.radii)), np.diff(s.pairs.row_start))
+    partner = s.pairs.partner
+    d = naive.min_image(s.pos[rows] - s.pos[partner], s.box)
+    touching = np.hypot(d[:, 0], d[:, 1]) < s.radii[rows] + s.radii[partner]
+    return {(int(min(a, b)), int(max(a, b))) for a, b in zip(order[rows[touching]], order[partner[touching]])}
 
 
 def test_serial_and_threaded_kernels_have_separate_disk_caches():
@@ -364,8 +366,9 @@ def test_sparse_stepping_gives_the_plain_loops_bits(at_rest, viscous_damping):
     assert plain.sparse_steps == 0 and 0.5 * sparse.step < sparse.sparse_steps < sparse.step
     assert sparse.rebuilds == plain.rebuilds > 0
     assert contacts_seen[0] == contacts_seen[js.simulation.ACTIVE_WINDOW] > 20  # collisions, not only the 3 pairs
-    for name in set(js.Simulation.ENGINE_STATE) - {"_pair_torque"}:  # written by the threaded kernels only
-        assert getattr(sparse, name).tobytes() == getattr(plain, name).tobytes(), name
+    for name, array in plain.checkpoint_arrays().items():
+        if name != "pair_torque":  # written by the threaded kernels only
+            assert sparse.checkpoint_arrays()[name].tobytes() == array.tobytes(), name
 
 
 def test_active_window_must_be_a_non_negative_integer():

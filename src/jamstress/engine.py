@@ -10,6 +10,8 @@ only the pairs of particles that may touch soon are evaluated (``_select_active`
 bits as evaluating every pair.
 """
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 from numba import prange
@@ -19,6 +21,50 @@ from .contact_law import pair_law_cpu, pair_law_inline
 from .geometry import min_image as _min_image
 from .neighbors import (build_pairs, build_pairs_serial, rebuild_threshold,  # noqa: F401
                         transfer_history, transfer_history_serial, transpose_pairs, wrap_positions)
+
+
+class PairList(NamedTuple):
+    """The half pair list in CSR form and its per-pair state, in engine indices.
+
+    Pair k is (i, partner[k]) with i < partner[k]; row i is partner[row_start[i]:row_start[i+1]],
+    ascending. The transpose lists, for each p, the pairs (i, p) with i < p, ascending in i.
+    """
+    row_start: np.ndarray    # (N+1,) int64
+    partner: np.ndarray      # (P,) int64
+    col_start: np.ndarray    # (N+1,) int64
+    col_pair: np.ndarray     # (P,) int64: pair index k of the transpose's entries
+    spring: np.ndarray       # (P, 2) tangential history ξ seen from i (length)
+    pair_force: np.ndarray   # (P, 2) force on i at the last evaluation
+    pair_torque: np.ndarray  # (P, 2) torques on (i, j) at the last threaded evaluation (its gather's scratch)
+    touch: np.ndarray        # (P,) bool: touching at the last evaluation
+
+
+class EngineState(NamedTuple):
+    """Every array the next step reads, per particle in engine order (N,) or (N, 2); kernels take it whole."""
+    pos: np.ndarray        # (N, 2) positions, wrapped into [0, L)
+    vel: np.ndarray        # (N, 2) velocities (half-step values between the two kicks)
+    omega: np.ndarray      # (N,) ω_z
+    force: np.ndarray      # (N, 2) contact force of the last evaluation
+    torque: np.ndarray     # (N,) torque of the last evaluation
+    radii: np.ndarray      # (N,)
+    mass: np.ndarray       # (N,)
+    kick_v: np.ndarray     # (N,) dt / 2m
+    kick_w: np.ndarray     # (N,) dt / 2I
+    box: np.ndarray        # (2,) L_x, L_y
+    pos_build: np.ndarray  # (N, 2) positions at the last pair-list build
+    box_build: np.ndarray  # (2,) box at the last pair-list build
+    pairs: PairList
+
+
+class LawParameters(NamedTuple):
+    """The scalars of the pair law (``contact_law.hertz_mindlin_pair``) and the time step."""
+    kn: float
+    kt: float
+    gamma_n: float
+    gamma_t: float
+    mu: float
+    lever: int
+    dt: float
 
 
 def _pair_forces_impl(pos, vel, omega, radii, mass, box, row_start, partner, spring,
@@ -375,33 +421,133 @@ def _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partne
 
 
 @numba.njit(cache=True)
-def rebuild(pos, radii, box, skin, row_start, partner, spring, parallel):
-    """Wrap positions, build a new pair list and carry the springs over; returns the new list arrays."""
+def new_pair_list(pos, radii, box, skin, spring_of, parallel):
+    """The pair list of the current positions (wrapped in place first); springs carried over from the
+    pair list ``spring_of`` (by pair identity), new pairs at zero; forces and flags unset."""
     wrap_positions(pos, box)
     if parallel:
-        new_start, new_partner = build_pairs(pos, radii, box, skin)
-        new_spring = transfer_history(row_start, partner, spring, new_start, new_partner)
+        row_start, partner = build_pairs(pos, radii, box, skin)
+        spring = transfer_history(spring_of.row_start, spring_of.partner, spring_of.spring, row_start, partner)
     else:
-        new_start, new_partner = build_pairs_serial(pos, radii, box, skin)
-        new_spring = transfer_history_serial(row_start, partner, spring, new_start, new_partner)
-    col_start, col_pair = transpose_pairs(new_start, new_partner)
-    return new_start, new_partner, col_start, col_pair, new_spring
+        row_start, partner = build_pairs_serial(pos, radii, box, skin)
+        spring = transfer_history_serial(spring_of.row_start, spring_of.partner, spring_of.spring, row_start, partner)
+    col_start, col_pair = transpose_pairs(row_start, partner)
+    npair = partner.shape[0]
+    return PairList(row_start, partner, col_start, col_pair, spring, np.empty((npair, 2)), np.empty((npair, 2)),
+                    np.empty(npair, np.bool_))
 
 
 @numba.njit(cache=True)
-def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, kick_v, kick_w, box,
-              skin, r_max, pos_build, box_build, row_start, partner, col_start, col_pair, spring,
-              pair_force, pair_torque, touch, kn, kt, gamma_n, gamma_t, mu, lever, dt, parallel,
-              keep, damped, window):
-    """Run up to n_steps velocity-Verlet steps; stop early once max|F| < force_tol and max|τ| < force_tol
-    (force_tol <= 0: never). Returns the number of steps done, the number of rebuilds, the number
-    of sparse steps and the (possibly new) pair-list arrays. ``parallel`` selects the threaded or
-    the serial kernels; ``damped`` multiplies v and ω by ``keep`` at the end of every step
-    (velocity damping).
+def empty_pair_list(n):
+    """A pair list of n particles with no pairs (what ``new_pair_list`` carries springs from at setup)."""
+    none = np.zeros(0, np.int64)
+    return PairList(np.zeros(n + 1, np.int64), none, np.zeros(n + 1, np.int64), none, np.zeros((0, 2)),
+                    np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.bool_))
+
+
+@numba.njit(cache=True)
+def renumber_pairs(pairs, rank):
+    """The same pairs and per-pair state after particle i became particle rank[i]: rows re-formed,
+    partners ascending; a pair whose two particles swap places is seen from the other one (its
+    spring and force on the first particle negated, its two torques swapped)."""
+    n = rank.shape[0]
+    npair = pairs.partner.shape[0]
+    first = np.empty(npair, np.int64)
+    second = np.empty(npair, np.int64)
+    flip = np.empty(npair, np.bool_)
+    row_start = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        for k in range(pairs.row_start[i], pairs.row_start[i + 1]):
+            a = rank[i]
+            b = rank[pairs.partner[k]]
+            flip[k] = a > b
+            first[k] = min(a, b)
+            second[k] = max(a, b)
+            row_start[first[k] + 1] += 1
+    for i in range(n):
+        row_start[i + 1] += row_start[i]
+    fill = row_start[:-1].copy()
+    new_slot = np.empty(npair, np.int64)
+    for k in range(npair):
+        new_slot[k] = fill[first[k]]
+        fill[first[k]] += 1
+    partner = np.empty(npair, np.int64)
+    source = np.empty(npair, np.int64)  # old pair of each new slot
+    for k in range(npair):
+        partner[new_slot[k]] = second[k]
+        source[new_slot[k]] = k
+    for i in range(n):  # partners ascending within each row (rows are short: insertion sort)
+        for q in range(row_start[i] + 1, row_start[i + 1]):
+            p = partner[q]
+            src = source[q]
+            r = q - 1
+            while r >= row_start[i] and partner[r] > p:
+                partner[r + 1] = partner[r]
+                source[r + 1] = source[r]
+                r -= 1
+            partner[r + 1] = p
+            source[r + 1] = src
+    spring = np.empty((npair, 2))
+    pair_force = np.empty((npair, 2))
+    pair_torque = np.empty((npair, 2))
+    touch = np.empty(npair, np.bool_)
+    for q in range(npair):
+        k = source[q]
+        sign = -1.0 if flip[k] else 1.0
+        spring[q, 0] = sign * pairs.spring[k, 0]
+        spring[q, 1] = sign * pairs.spring[k, 1]
+        pair_force[q, 0] = sign * pairs.pair_force[k, 0]
+        pair_force[q, 1] = sign * pairs.pair_force[k, 1]
+        pair_torque[q, 0] = pairs.pair_torque[k, 1] if flip[k] else pairs.pair_torque[k, 0]
+        pair_torque[q, 1] = pairs.pair_torque[k, 0] if flip[k] else pairs.pair_torque[k, 1]
+        touch[q] = pairs.touch[k]
+    col_start, col_pair = transpose_pairs(row_start, partner)
+    return PairList(row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch)
+
+
+@numba.njit(cache=True)
+def evaluate(state, law, update_history, parallel):
+    """Pair forces and their per-particle sums at the current state, without moving anything
+    (``update_history`` False: LAMMPS' setup force call, which neither increments nor projects ξ)."""
+    s = state
+    q = s.pairs
+    if parallel:
+        pair_forces(s.pos, s.vel, s.omega, s.radii, s.mass, s.box, q.row_start, q.partner, q.spring, law.kn,
+                    law.kt, law.gamma_n, law.gamma_t, law.mu, law.lever, law.dt, update_history, q.pair_force,
+                    q.pair_torque, q.touch)
+        gather(q.row_start, q.col_start, q.col_pair, q.pair_force, q.pair_torque, s.force, s.torque)
+    else:
+        pair_forces_serial(s.pos, s.vel, s.omega, s.radii, s.mass, s.box, q.row_start, q.partner, q.spring,
+                           law.kn, law.kt, law.gamma_n, law.gamma_t, law.mu, law.lever, law.dt, update_history,
+                           q.pair_force, q.pair_torque, q.touch)
+        gather_serial(q.row_start, q.col_start, q.col_pair, q.pair_force, q.pair_torque, s.force, s.torque)
+
+
+@numba.njit(cache=True)
+def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, damped, window):
+    """Run up to n_steps velocity-Verlet steps of ``state`` (EngineState, updated in place) with the pair
+    law ``law`` (LawParameters); stop early once max|F| < force_tol and max|τ| < force_tol
+    (force_tol <= 0: never). Returns (steps done, rebuilds, sparse steps, the pair list now: the
+    state's own or a rebuilt one). ``parallel`` selects the threaded or the serial kernels;
+    ``damped`` multiplies v and ω by ``keep`` at the end of every step (velocity damping).
     ``window`` > 0 (serial only) steps sparsely: every ``window`` steps, after a rebuild and
     whenever a drift speed exceeds the bound, ``_select_active`` picks the particles that may
     touch; while fewer than half are active only their pairs are evaluated. Same bits as 0.
     """
+    pos = state.pos
+    vel = state.vel
+    omega = state.omega
+    force = state.force
+    torque = state.torque
+    radii = state.radii
+    mass = state.mass
+    kick_v = state.kick_v
+    kick_w = state.kick_w
+    box = state.box
+    pos_build = state.pos_build
+    box_build = state.box_build
+    pairs = state.pairs
+    kn, kt, gamma_n, gamma_t, mu, lever, dt = law
     rebuilds = 0
     done = 0
     sparse_steps = 0
@@ -414,8 +560,9 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
     v_bound2 = 0.0
     left = 0
     deferred = False  # the inactive particles still owe the second half kick of the last step
-    values, slots = pair_scratch(row_start)
+    values, slots = pair_scratch(pairs.row_start)
     for _ in range(n_steps):
+        row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch = pairs
         if sparse and left == 0:
             if deferred:
                 _kick_some(vel, omega, force, torque, kick_v, kick_w, keep, damped, members[n_active:], n - n_active)
@@ -433,13 +580,10 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
                                        scale_y, keep, damped, deferred, active)
         deferred = False
         if threshold <= 0.0 or 4.0 * worst > threshold * threshold:
-            row_start, partner, col_start, col_pair, spring = rebuild(pos, radii, box, skin, row_start, partner, spring,
-                                                                      parallel)
+            pairs = new_pair_list(pos, radii, box, skin, pairs, parallel)
+            row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch = pairs
             pos_build[:, :] = pos
             box_build[:] = box
-            pair_force = np.empty((partner.shape[0], 2))
-            pair_torque = np.empty((partner.shape[0], 2))
-            touch = np.empty(partner.shape[0], np.bool_)
             rebuilds += 1
             values, slots = pair_scratch(row_start)
             n_active = n  # the new pair slots are all evaluated once, then the active set is reselected
@@ -468,17 +612,20 @@ def run_steps(n_steps, force_tol, pos, vel, omega, force, torque, radii, mass, k
             break
     if deferred:
         _kick_some(vel, omega, force, torque, kick_v, kick_w, keep, damped, members[n_active:], n - n_active)
-    return done, rebuilds, sparse_steps, row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch
+    return done, rebuilds, sparse_steps, pairs
 
 
 @numba.njit(cache=True)
-def contact_statistics(pos, box, row_start, partner, col_start, col_pair, pair_force, touch, mu, min_contacts):
+def contact_statistics(state, mu, min_contacts):
     """Contact-network summary of the current state.
 
     Returns (virial Σ_c F_c·r_c, contacts, sliding contacts (|F_t| ≥ μ|F_n|(1−1e-9), μ > 0),
     non-rattler particles, contacts between non-rattlers). Rattlers are removed iteratively:
     particles with fewer than ``min_contacts`` contacts among the remaining ones.
     """
+    pos = state.pos
+    box = state.box
+    row_start, partner, col_start, col_pair, _, pair_force, _, touch = state.pairs
     n = pos.shape[0]
     count = np.zeros(n, np.int64)
     virial = 0.0

@@ -159,7 +159,8 @@ def load_metadata(path) -> dict:
 
 
 def save_simulation(path, sim, metadata: dict | None = None, extra=None) -> Path:
-    """Checkpoint: the packing, the model, dt, skin, step and every engine array (see Simulation.ENGINE_STATE).
+    """Checkpoint: the packing, the model, and /engine with ``sim.checkpoint_arrays()`` as datasets and
+    ``sim.checkpoint_attributes()`` (dt, skin, step, …) as attributes.
 
     ``extra(f)``, if given, writes more groups into the open file before it is renamed into place.
     """
@@ -169,13 +170,10 @@ def save_simulation(path, sim, metadata: dict | None = None, extra=None) -> Path
             extra(f)
         _write_packing(f, sim.packing, sim.model, metadata)
         e = f.create_group("engine")
-        e.attrs["dt"] = sim.dt
-        e.attrs["skin"] = sim.skin
-        e.attrs["viscous_damping"] = sim.viscous_damping
-        e.attrs["step"] = sim.step
-        e.attrs["rebuilds"] = sim.rebuilds
-        for name, arr in sim._engine_state().items():
-            e.create_dataset(name.lstrip("_"), data=arr)
+        for name, value in sim.checkpoint_attributes().items():
+            e.attrs[name] = value
+        for name, arr in sim.checkpoint_arrays().items():
+            e.create_dataset(name, data=arr)
     return Path(path)
 
 
@@ -191,14 +189,16 @@ def load_simulation(path, *, threads: int | None = None):
         if "engine" not in f:
             raise JamstressError(f"{path}: missing group /engine")
         e = f["engine"]
-        try:
-            dt, skin, step, rebuilds = (float(e.attrs["dt"]), float(e.attrs["skin"]), int(e.attrs["step"]),
-                                        int(e.attrs["rebuilds"]))
-        except KeyError as exc:
-            raise JamstressError(f"{path}: missing attribute {exc} of /engine") from None
-        viscous_damping = float(e.attrs.get("viscous_damping", 0.0))
-        arrays = {name: _read(f, f"engine/{name.lstrip('_')}", path) for name in Simulation.ENGINE_STATE}
-    sim = Simulation(packing, model, dt, skin=skin, threads=threads, check_dt=False,
-                     viscous_damping=viscous_damping)
-    sim._restore_engine_state(arrays, step, rebuilds)
+        attributes = {name: value.item() if hasattr(value, "item") else value for name, value in e.attrs.items()}
+        missing = [name for name in ("dt", "skin", "step", "rebuilds") if name not in attributes]
+        if missing:
+            raise JamstressError(f"{path}: missing attribute '{missing[0]}' of /engine")
+        names = list(Simulation.CHECKPOINT_ARRAYS) + (["order"] if "order" in e else [])
+        arrays = {name: _read(f, f"engine/{name}", path) for name in names}
+    sim = Simulation(packing, model, float(attributes["dt"]), skin=float(attributes["skin"]), threads=threads,
+                     check_dt=False, viscous_damping=float(attributes.get("viscous_damping", 0.0)))
+    try:
+        sim.restore_checkpoint(arrays, attributes)
+    except JamstressError as exc:
+        raise JamstressError(f"{path}: {exc}") from None
     return sim

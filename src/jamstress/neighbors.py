@@ -205,3 +205,16 @@ build_pairs = njit_variant(_build_pairs_impl, "build_pairs", parallel=True)
 build_pairs_serial = njit_variant(_build_pairs_impl, "build_pairs_serial")
 transfer_history = njit_variant(_transfer_history_impl, "transfer_history", parallel=True)
 transfer_history_serial = njit_variant(_transfer_history_impl, "transfer_history_serial")
+
+
+def spatial_order(positions: np.ndarray, box, cell: float) -> np.ndarray:
+    """A numbering of particles along a serpentine path through square cells of side ``cell``.
+
+    Returns ``order`` (N,) int64: the particle at position k of the path is ``order[k]``. Rows of
+    cells run along +x and -x alternately, up the box; within a cell particles go by x, then y,
+    so the order depends on the positions only, never on how the particles were numbered.
+    """
+    ncx = max(int(box[0] // cell), 1)
+    cx = np.minimum((positions[:, 0] // cell).astype(np.int64), ncx - 1)
+    cy = (positions[:, 1] // cell).astype(np.int64)
+    return np.lexsort((positions[:, 1], positions[:, 0], np.where(cy % 2 == 0, cx, ncx - 1 - cx), cy))

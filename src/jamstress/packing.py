@@ -18,6 +18,7 @@ import numpy as np
 
 from .errors import fail
 from .geometry import min_image
+from .neighbors import spatial_order
 
 CONVENTIONS = ("disk", "sphere")
 INERTIA_FACTOR = {"disk": 0.5, "sphere": 0.4}
@@ -324,17 +325,14 @@ class Packing:
                    ).spatially_sorted()
 
     def spatially_sorted(self, cell: float | None = None) -> "Packing":
-        """The same packing with particles renumbered along a serpentine path through square cells.
+        """The same packing with particles renumbered along a serpentine path through square cells
+        (``neighbors.spatial_order``), the order the engine keeps internally.
 
-        Neighbouring disks get nearby indices, so the engine's memory accesses stay local (measured
-        1.3× faster at N = 16000). Ids travel with the particles; contacts are renumbered.
+        Neighbouring disks get nearby indices. Ids travel with the particles; contacts are renumbered.
         ``cell`` defaults to twice the largest radius.
         """
         cell = 2.0 * float(self.radii.max()) if cell is None else float(cell)
-        ncx = max(int(self.box[0] // cell), 1)
-        cx = np.minimum((self.positions[:, 0] // cell).astype(np.int64), ncx - 1)
-        cy = (self.positions[:, 1] // cell).astype(np.int64)
-        order = np.lexsort((np.where(cy % 2 == 0, cx, ncx - 1 - cx), cy))
+        order = spatial_order(self.positions, self.box, cell)
         new_index = np.empty_like(order)
         new_index[order] = np.arange(order.shape[0])
         c = self.contacts

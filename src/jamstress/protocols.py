@@ -288,7 +288,8 @@ class Compressor:
     def _cycle(self) -> dict:
         s = self.settings
         if s.protocol == "agitated" and not self.jammed and self.cycle % s.agitation_every == 0:
-            self.sim.velocities += s.agitation_amplitude * self.rng.standard_normal(self.sim.velocities.shape)
+            self.sim.velocities = self.sim.velocities + s.agitation_amplitude * self.rng.standard_normal(
+                self.sim.velocities.shape)
         self.sim.run(1)
         self.sim.deform(1.0 - s.strain_step)
         steps, converged = self._relax()
@@ -380,10 +381,10 @@ class Compressor:
                     self.phase = "compress"  # the relaxed state fell short: compress on
                     continue
                 if s.settle and not self._on_target(last):
-                    overshoot = {name: value.copy() for name, value in self.sim._engine_state().items()}
+                    overshoot = self.sim.copy_engine_state()
                     if not self._on_target(self._settle(last)):
                         # small packings can unjam when strain is given back: keep the relaxed overshoot
-                        self.sim._restore_engine_state(overshoot, self.sim.step, self.sim.rebuilds)
+                        self.sim.write_engine_state(overshoot)
                         self._record(0, last["converged"])
                 self.phase = "done"
         self.elapsed += time.perf_counter() - t_start

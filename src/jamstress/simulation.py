@@ -10,11 +10,14 @@ import numpy as np
 from . import backends, engine
 from .errors import fail
 from .model import HertzMindlin
+from .neighbors import spatial_order
 from .packing import INERTIA_FACTOR, Contacts, Packing
 
 
 ACTIVE_WINDOW = 64  # steps between selections of the active set (sparse serial stepping, exact)
 PARALLEL_MIN_PARTICLES = 8000  # below this, threads cost more in synchronisation than they save (measured)
+SORTS = ("auto", "once", "off")
+RESORT_SPREAD = 2.0  # "auto": re-sort once the mean index distance of listed pairs doubled since the last sort
 
 
 class Simulation:
@@ -24,6 +27,12 @@ class Simulation:
     computes forces without incrementing the tangential history. ``run`` then continues one
     trajectory (two ``run(1000)`` equal one ``run(2000)`` bit for bit). ``deform`` rescales the
     box and the positions affinely (LAMMPS ``fix deform … remap x``), velocities untouched.
+
+    The engine keeps the particles in its own spatial order (``neighbors.spatial_order``), as
+    LAMMPS sorts its atoms; every view (``positions``, ``forces``, ``contacts``, ``packing``, …)
+    is in the order and with the ids of the packing given. The order is a function of the
+    positions only, so the bits of a trajectory depend on the initial state, the model, dt, skin,
+    the thread count and ``sort``, never on how the input was numbered.
 
     packing : initial state; its ``contacts.spring`` (if any) seeds the tangential history
     model   : HertzMindlin;  dt : time step (warns above the documented stability bound)
@@ -37,6 +46,9 @@ class Simulation:
               particles that may touch a neighbor within the window; while fewer than half do,
               evaluate only their pairs and move the others ballistically (exact: the same bits as
               0, which evaluates every pair every step); 4–7× faster in a cold gas (bench_gas.py)
+    sort    : "auto" (default): sort at construction and again at the start of a ``run`` once
+              the mean index distance of listed pairs has grown RESORT_SPREAD-fold since the last
+              sort (disks have mixed); "once": at construction only; "off": keep the input order
     backend : a name of ``jamstress.backends``: "numba" (CPU kernels) or another backend, whose
               ``run`` takes the state there, runs and writes it back; setup and views stay on the
               CPU ("cuda": the GPU engine of ``jamstress.cuda``); what a backend cannot do
@@ -45,7 +57,7 @@ class Simulation:
 
     def __init__(self, packing: Packing, model: HertzMindlin, dt: float, *, skin: float | None = None,
                  threads: int | None = None, check_dt: bool = True, viscous_damping: float = 0.0,
-                 backend: str = "numba", active_window: int | None = None):
+                 backend: str = "numba", active_window: int | None = None, sort: str = "auto"):
         if not isinstance(packing, Packing):
             raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
         if not packing.periodic:
@@ -72,20 +84,15 @@ class Simulation:
         self.dt = float(dt)
         if check_dt:
             model.check_time_step(self.dt, packing.radii, packing.masses)
+        if sort not in SORTS:
+            raise fail("sort", sort, f"expected one of {', '.join(SORTS)}")
+        self.sort = sort
         self._meta = dict(ids=packing.ids.copy(), convention=packing.convention, density=packing.density,
                           metadata=dict(packing.metadata))
-        self.box = np.array(packing.box, dtype=np.float64)
-        self.positions = packing.positions.copy()
-        self.velocities = packing.velocities.copy()
-        self.omegas = packing.omegas.copy()
-        self.radii = packing.radii.copy()
-        self.masses = packing.masses.copy()
-        self.inertia = packing.inertia.copy()
-        self.r_max = float(self.radii.max())
+        self.r_max = float(packing.radii.max())
         self.step = 0
         self.rebuilds = 0
         self.sparse_steps = 0  # steps that evaluated only the active particles' pairs (diagnostic)
-        self._kick_coefficients(packing)
         if not (isinstance(viscous_damping, (int, float)) and math.isfinite(viscous_damping) and viscous_damping >= 0):
             raise fail("viscous_damping", viscous_damping, "must be a non-negative rate (1/time)")
         if viscous_damping:
@@ -97,25 +104,50 @@ class Simulation:
             raise fail("active_window", active_window, "must be a non-negative integer (steps)")
         self.active_window = int(active_window)
         self._keep = math.exp(-self.viscous_damping * self.dt)
-        self.forces = np.zeros((packing.n, 2))
-        self.torques = np.zeros(packing.n)
+        box = np.array(packing.box, dtype=np.float64)
+        positions = packing.positions.copy()
+        engine.wrap_positions(positions, box)
+        n = packing.n
+        self._order = (np.arange(n, dtype=np.int64) if sort == "off"
+                       else spatial_order(positions, box, self._sort_cell()).astype(np.int64))
+        self._rank = np.empty(n, np.int64)  # user index -> engine index
+        self._rank[self._order] = np.arange(n)
+        o = self._order
+        kick_v, kick_w = self._kick_coefficients(packing)
+        pos = np.ascontiguousarray(positions[o])
+        self._state = engine.EngineState(
+            pos=pos, vel=np.ascontiguousarray(packing.velocities[o]), omega=packing.omegas[o].copy(),
+            force=np.zeros((n, 2)), torque=np.zeros(n), radii=packing.radii[o].copy(), mass=packing.masses[o].copy(),
+            kick_v=kick_v[o].copy(), kick_w=kick_w[o].copy(), box=box, pos_build=pos.copy(), box_build=box.copy(),
+            pairs=engine.empty_pair_list(n))
+        self._inertia = packing.inertia[o].copy()
         self._with_threads(self._setup, packing.contacts)
+        self._sorted_spread = self._pair_spread()
+        self._rebuilds_seen = 0
 
     # ------------------------------------------------------------------ internals
-    def _kick_coefficients(self, packing: Packing) -> None:
-        """Half-kick factors dt/2/m and dt/2/I, rounded as LAMMPS rounds them for default disk inertia."""
+    def _kick_coefficients(self, packing: Packing) -> tuple[np.ndarray, np.ndarray]:
+        """Half-kick factors dt/2/m and dt/2/I (user order), rounded as LAMMPS rounds them for default disk inertia."""
         half = 0.5 * self.dt
-        self._kick_v = half / self.masses
+        kick_v = half / packing.masses
         factor = INERTIA_FACTOR[packing.convention]
-        r2m = self.radii * self.radii * self.masses
-        if np.array_equal(self.inertia, factor * self.masses * self.radii * self.radii):
-            self._kick_w = (half / factor) / r2m
-        else:
-            self._kick_w = half / self.inertia
+        r2m = packing.radii * packing.radii * packing.masses
+        if np.array_equal(packing.inertia, factor * packing.masses * packing.radii * packing.radii):
+            return kick_v, (half / factor) / r2m
+        return kick_v, half / packing.inertia
+
+    def _sort_cell(self) -> float:
+        return 2.0 * self.r_max
 
     @property
     def _parallel(self) -> bool:
         return self.threads > 1
+
+    @property
+    def _law(self) -> engine.LawParameters:
+        m = self.model
+        return engine.LawParameters(m.kn, m.effective_kt, m.gamma_n, m.effective_gamma_t, m.mu, m.lever_arm_code,
+                                    self.dt)
 
     def _with_threads(self, fn, *args):
         if not self._parallel:
@@ -128,29 +160,33 @@ class Simulation:
             numba.set_num_threads(previous)
 
     def _setup(self, contacts: Contacts) -> None:
-        engine.wrap_positions(self.positions, self.box)
-        build = engine.build_pairs if self._parallel else engine.build_pairs_serial
-        self._row_start, self._partner = build(self.positions, self.radii, self.box, self.skin)
-        self._col_start, self._col_pair = engine.transpose_pairs(self._row_start, self._partner)
-        self._spring = np.zeros((self._partner.shape[0], 2))
+        s = self._state
+        pairs = engine.new_pair_list(s.pos, s.radii, s.box, self.skin, s.pairs, self._parallel)
+        self._state = s = s._replace(pairs=pairs)
         if len(contacts):
             self._seed_springs(contacts)
-        self._pos_build = self.positions.copy()
-        self._box_build = self.box.copy()
-        npair = self._partner.shape[0]
-        self._pair_force = np.empty((npair, 2))
-        self._pair_torque = np.empty((npair, 2))
-        self._touch = np.empty(npair, np.bool_)
-        self._evaluate(update_history=False)
+        engine.evaluate(s, self._law, False, self._parallel)
+
+    def _pair_rows(self) -> np.ndarray:
+        """The engine index of the first particle of every listed pair (P,)."""
+        q = self._state.pairs
+        return np.repeat(np.arange(self._order.shape[0]), np.diff(q.row_start))
+
+    def _pair_spread(self) -> float:
+        """Mean |i − j| (engine indices) over the listed pairs: small while neighbours have nearby indices."""
+        q = self._state.pairs
+        return float(np.mean(q.partner - self._pair_rows())) if q.partner.shape[0] else 0.0
 
     def _seed_springs(self, contacts: Contacts) -> None:
-        """Put each given contact's spring (seen from i) into the pair slot of (min, max)."""
-        lo = np.minimum(contacts.i, contacts.j)
-        hi = np.maximum(contacts.i, contacts.j)
-        sign = np.where(contacts.i < contacts.j, 1.0, -1.0)[:, None]
-        rows = np.repeat(np.arange(self.positions.shape[0]), np.diff(self._row_start))
-        key_list = rows * self.positions.shape[0] + self._partner
-        key_given = lo * self.positions.shape[0] + hi
+        """Put each given contact's spring (seen from i, user indices) into the pair slot of its engine pair."""
+        q = self._state.pairs
+        n = self._order.shape[0]
+        ci, cj = self._rank[contacts.i], self._rank[contacts.j]
+        lo = np.minimum(ci, cj)
+        hi = np.maximum(ci, cj)
+        sign = np.where(ci < cj, 1.0, -1.0)[:, None]
+        key_list = self._pair_rows() * n + q.partner
+        key_given = lo * n + hi
         slot = np.searchsorted(key_list, key_given)  # key_list is sorted: rows ascending, partners ascending
         found = slot < len(key_list)
         found[found] = key_list[slot[found]] == key_given[found]
@@ -160,37 +196,54 @@ class Simulation:
             m = missing[0]
             raise fail(f"contacts.spring[{m}]", tuple(contacts.spring[m]),
                        f"pair ({contacts.i[m]}, {contacts.j[m]}) is not within reach of contact; its history cannot be kept")
-        self._spring[slot[found]] = sign[found] * contacts.spring[found]
+        q.spring[slot[found]] = sign[found] * contacts.spring[found]
 
-    def _evaluate(self, update_history: bool) -> None:
-        m = self.model
-        pair_forces = engine.pair_forces if self._parallel else engine.pair_forces_serial
-        gather = engine.gather if self._parallel else engine.gather_serial
-        pair_forces(self.positions, self.velocities, self.omegas, self.radii, self.masses, self.box,
-                           self._row_start, self._partner, self._spring, m.kn, m.effective_kt, m.gamma_n,
-                           m.effective_gamma_t, m.mu, m.lever_arm_code, self.dt, update_history,
-                           self._pair_force, self._pair_torque, self._touch)
-        gather(self._row_start, self._col_start, self._col_pair, self._pair_force, self._pair_torque,
-                      self.forces, self.torques)
+    def _resort_if_mixed(self) -> None:
+        """``sort="auto"``: renumber the particles spatially once pairs have spread far apart in index."""
+        if self.sort != "auto" or self.rebuilds == self._rebuilds_seen:
+            return
+        self._rebuilds_seen = self.rebuilds
+        if self._pair_spread() <= RESORT_SPREAD * max(self._sorted_spread, 1.0):
+            return
+        s = self._state
+        perm = spatial_order(s.pos, s.box, self._sort_cell()).astype(np.int64)  # new engine index -> old
+        rank = np.empty_like(perm)
+        rank[perm] = np.arange(perm.shape[0])
+        pairs = engine.renumber_pairs(s.pairs, rank)
+        self._state = engine.EngineState(
+            pos=s.pos[perm], vel=s.vel[perm], omega=s.omega[perm], force=s.force[perm], torque=s.torque[perm],
+            radii=s.radii[perm], mass=s.mass[perm], kick_v=s.kick_v[perm], kick_w=s.kick_w[perm], box=s.box,
+            pos_build=s.pos_build[perm], box_build=s.box_build, pairs=pairs)
+        self._inertia = self._inertia[perm]
+        self._order = self._order[perm]
+        self._rank[self._order] = np.arange(perm.shape[0])
+        self._sorted_spread = self._pair_spread()
 
     def _run(self, n_steps: int, force_tol: float) -> int:
         offload = backends.load(self.backend)  # None: the CPU engine below; else imported on first use
         if offload is not None:
             return offload.run_simulation(self, n_steps, force_tol)
-        m = self.model
-        out = engine.run_steps(
-            n_steps, force_tol, self.positions, self.velocities, self.omegas, self.forces, self.torques,
-            self.radii, self.masses, self._kick_v, self._kick_w, self.box, self.skin, self.r_max,
-            self._pos_build, self._box_build, self._row_start, self._partner, self._col_start, self._col_pair,
-            self._spring, self._pair_force, self._pair_torque, self._touch,
-            m.kn, m.effective_kt, m.gamma_n, m.effective_gamma_t, m.mu, m.lever_arm_code, self.dt, self._parallel,
-            self._keep, self.viscous_damping > 0, self.active_window)
-        (done, rebuilds, sparse, self._row_start, self._partner, self._col_start, self._col_pair, self._spring,
-         self._pair_force, self._pair_torque, self._touch) = out
+        done, rebuilds, sparse, pairs = engine.run_steps(
+            self._state, self._law, n_steps, force_tol, self.skin, self.r_max, self._parallel, self._keep,
+            self.viscous_damping > 0, self.active_window)
+        self._state = self._state._replace(pairs=pairs)
         self.step += done
         self.rebuilds += rebuilds
         self.sparse_steps += sparse
         return done
+
+    def _user(self, engine_array: np.ndarray) -> np.ndarray:
+        """A per-particle engine array in the user's order, as a read-only copy."""
+        out = np.empty_like(engine_array)
+        out[self._order] = engine_array
+        out.flags.writeable = False
+        return out
+
+    def _set_user(self, name: str, value, shape: tuple) -> None:
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != shape:
+            raise fail(name, f"shape {arr.shape}", f"expected {shape}")
+        getattr(self._state, {"positions": "pos", "velocities": "vel", "omegas": "omega"}[name])[...] = arr[self._order]
 
     # ------------------------------------------------------------------ public
     def run(self, n_steps: int, *, force_tol: float | None = None) -> int:
@@ -203,6 +256,7 @@ class Simulation:
             raise fail("force_tol", force_tol, "must be a non-negative number")
         if n_steps == 0:
             return 0
+        self._resort_if_mixed()
         return self._with_threads(self._run, int(n_steps), tol)
 
     def deform(self, factor_x: float, factor_y: float | None = None) -> None:
@@ -215,25 +269,100 @@ class Simulation:
         for name, f in (("factor_x", factor_x), ("factor_y", fy)):
             if not (isinstance(f, (int, float)) and math.isfinite(f) and f > 0):
                 raise fail(name, f, "the scale factor must be a positive number")
-        new_box = self.box * np.array([factor_x, fy])
+        s = self._state
+        new_box = s.box * np.array([factor_x, fy])
         if np.any(new_box < 2.0 * (2.0 * self.r_max + self.skin)):
             raise fail("box", tuple(new_box), "too small for the neighbor list (two interaction ranges)")
-        self.positions[:, 0] *= factor_x
-        self.positions[:, 1] *= fy
-        self.box[:] = new_box
+        s.pos[:, 0] *= factor_x
+        s.pos[:, 1] *= fy
+        s.box[:] = new_box
+
+    # per-particle views, in the order of the packing given (read-only copies; assign a whole array to change one)
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 2) positions, wrapped into the box."""
+        return self._user(self._state.pos)
+
+    @positions.setter
+    def positions(self, value) -> None:
+        self._set_user("positions", value, self._state.pos.shape)
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """(N, 2) velocities."""
+        return self._user(self._state.vel)
+
+    @velocities.setter
+    def velocities(self, value) -> None:
+        self._set_user("velocities", value, self._state.vel.shape)
+
+    @property
+    def omegas(self) -> np.ndarray:
+        """(N,) angular velocities ω_z."""
+        return self._user(self._state.omega)
+
+    @omegas.setter
+    def omegas(self, value) -> None:
+        self._set_user("omegas", value, self._state.omega.shape)
+
+    @property
+    def forces(self) -> np.ndarray:
+        """(N, 2) contact forces of the last evaluation."""
+        return self._user(self._state.force)
+
+    @property
+    def torques(self) -> np.ndarray:
+        """(N,) torques of the last evaluation."""
+        return self._user(self._state.torque)
+
+    @property
+    def radii(self) -> np.ndarray:
+        return self._user(self._state.radii)
+
+    @property
+    def masses(self) -> np.ndarray:
+        return self._user(self._state.mass)
+
+    @property
+    def inertia(self) -> np.ndarray:
+        return self._user(self._inertia)
+
+    @property
+    def box(self) -> np.ndarray:
+        """(2,) box lengths (a read-only copy)."""
+        box = self._state.box.copy()
+        box.flags.writeable = False
+        return box
+
+    @property
+    def max_force(self) -> float:
+        """max_i |F_i| of the last evaluation."""
+        f = self._state.force
+        return float(np.sqrt(np.max(f[:, 0] * f[:, 0] + f[:, 1] * f[:, 1]))) if f.shape[0] else 0.0
+
+    @property
+    def max_torque(self) -> float:
+        """max_i |τ_i| of the last evaluation."""
+        return float(np.abs(self._state.torque).max()) if self._state.torque.shape[0] else 0.0
 
     @property
     def contacts(self) -> Contacts:
-        """Touching pairs (i < j) with the force on i and the spring seen from i."""
-        rows = np.repeat(np.arange(self.positions.shape[0]), np.diff(self._row_start))
-        t = self._touch
-        return Contacts(i=rows[t], j=self._partner[t], force=self._pair_force[t].copy(), spring=self._spring[t].copy())
+        """Touching pairs (i < j, indices of the packing given) with the force on i and the spring seen from i."""
+        q = self._state.pairs
+        t = q.touch
+        a = self._order[self._pair_rows()[t]]
+        b = self._order[q.partner[t]]
+        sign = np.where(a < b, 1.0, -1.0)[:, None]
+        i, j = np.minimum(a, b), np.maximum(a, b)
+        by_pair = np.lexsort((j, i))
+        return Contacts(i=i[by_pair], j=j[by_pair], force=(sign * q.pair_force[t])[by_pair],
+                        spring=(sign * q.spring[t])[by_pair])
 
     @property
     def packing(self) -> Packing:
         """The current state as a Packing (copies), contacts included."""
         meta = self._meta
-        return Packing(box=tuple(self.box), positions=self.positions.copy(), radii=self.radii.copy(),
+        return Packing(box=tuple(self._state.box), positions=self.positions.copy(), radii=self.radii.copy(),
                        velocities=self.velocities.copy(), omegas=self.omegas.copy(), masses=self.masses.copy(),
                        inertia=self.inertia.copy(), ids=meta["ids"].copy(), contacts=self.contacts,
                        convention=meta["convention"], density=meta["density"], metadata=dict(meta["metadata"]))
@@ -241,7 +370,7 @@ class Simulation:
     @property
     def pair_count(self) -> int:
         """Pairs in the neighbor list (within contact + skin)."""
-        return int(self._partner.shape[0])
+        return int(self._state.pairs.partner.shape[0])
 
     def contact_summary(self) -> dict:
         """Pressure (contact virial, DESIGN.md §2.5), contact numbers and sliding contacts of the current state.
@@ -250,17 +379,18 @@ class Simulation:
         fewer than 3 contacts (μ = 0) or 2 contacts (μ > 0) among the remaining ones.
         """
         min_contacts = 3 if self.model.mu == 0.0 else 2
-        virial, contacts, sliding, kept, kept_contacts = engine.contact_statistics(
-            self.positions, self.box, self._row_start, self._partner, self._col_start, self._col_pair,
-            self._pair_force, self._touch, self.model.mu, min_contacts)
-        n = self.positions.shape[0]
-        return {"pressure": virial / (2.0 * self.box[0] * self.box[1]), "contacts": contacts,
+        virial, contacts, sliding, kept, kept_contacts = engine.contact_statistics(self._state, self.model.mu,
+                                                                                   min_contacts)
+        n = self._order.shape[0]
+        box = self._state.box
+        return {"pressure": virial / (2.0 * box[0] * box[1]), "contacts": contacts,
                 "z": 2.0 * contacts / n, "z_mechanical": 2.0 * kept_contacts / kept if kept else 0.0,
                 "rattler_fraction": 1.0 - kept / n, "sliding_fraction": sliding / contacts if contacts else 0.0}
 
     @property
     def packing_fraction(self) -> float:
-        return float(np.pi * np.sum(self.radii**2) / (self.box[0] * self.box[1]))
+        s = self._state
+        return float(np.pi * np.sum(s.radii**2) / (s.box[0] * s.box[1]))
 
     def set_model(self, model: HertzMindlin, *, reset_springs: bool = False) -> None:
         """Switch the contact model between steps (e.g. friction on at jamming); optionally zero all springs."""
@@ -268,12 +398,50 @@ class Simulation:
             raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
         self.model = model
         if reset_springs:
-            self._spring[:] = 0.0
+            self._state.pairs.spring[:] = 0.0
 
     def kinetic_energy(self) -> float:
         """Σ ½ m v² + ½ I ω² (with this packing's inertia)."""
-        return float(0.5 * np.sum(self.masses * np.sum(self.velocities**2, axis=1)) +
-                     0.5 * np.sum(self.inertia * self.omegas**2))
+        s = self._state
+        return float(0.5 * np.sum(s.mass * np.sum(s.vel**2, axis=1)) + 0.5 * np.sum(self._inertia * s.omega**2))
+
+    # ------------------------------------------------------------------ engine state, for backends and checkpoints
+    @property
+    def engine_state(self) -> engine.EngineState:
+        """The live engine state (engine order, not copies): what a backend uploads and a checkpoint stores."""
+        return self._state
+
+    @property
+    def engine_order(self) -> np.ndarray:
+        """(N,) for each engine index, the index of that particle in the packing given (a copy)."""
+        return self._order.copy()
+
+    @property
+    def engine_inertia(self) -> np.ndarray:
+        """(N,) moments of inertia in engine order (a copy)."""
+        return self._inertia.copy()
+
+    def copy_engine_state(self) -> engine.EngineState:
+        """A deep copy of the engine state (to restore later with ``write_engine_state``)."""
+        s = self._state
+        return s._replace(**{name: getattr(s, name).copy() for name in s._fields if name != "pairs"},
+                          pairs=engine.PairList(*(a.copy() for a in s.pairs)))
+
+    def write_engine_state(self, state: engine.EngineState, *, steps: int = 0, rebuilds: int = 0,
+                           sparse_steps: int = 0) -> None:
+        """Replace the engine state by ``state`` (same particles, engine order; what a backend computed or a
+        copy taken earlier) and count ``steps``, ``rebuilds`` and ``sparse_steps`` done to reach it."""
+        if not isinstance(state, engine.EngineState) or not isinstance(state.pairs, engine.PairList):
+            raise fail("state", type(state).__name__, "expected a jamstress.engine.EngineState")
+        for name in ("pos", "vel", "omega", "force", "torque", "radii", "mass", "kick_v", "kick_w", "pos_build",
+                     "box", "box_build"):
+            value, current = getattr(state, name), getattr(self._state, name)
+            if value.shape != current.shape or value.dtype != current.dtype:
+                raise fail(f"state.{name}", f"shape {value.shape} {value.dtype}", f"expected {current.shape} {current.dtype}")
+        self._state = state
+        self.step += int(steps)
+        self.rebuilds += int(rebuilds)
+        self.sparse_steps += int(sparse_steps)
 
     # ------------------------------------------------------------------ checkpoints
     def save(self, path, metadata: dict | None = None):
@@ -289,20 +457,54 @@ class Simulation:
 
         return load_simulation(path, threads=threads)
 
-    # every array that the next step reads: a checkpoint stores them all, so a resumed run is bitwise identical
-    ENGINE_STATE = ("positions", "velocities", "omegas", "forces", "torques", "box", "_pos_build", "_box_build",
-                    "_row_start", "_partner", "_col_start", "_col_pair", "_spring", "_pair_force", "_pair_torque",
-                    "_touch")
+    # every array that the next step reads, by its name in a checkpoint (an EngineState field, or of its pairs)
+    CHECKPOINT_ARRAYS = {"positions": "pos", "velocities": "vel", "omegas": "omega", "forces": "force",
+                         "torques": "torque", "box": "box", "pos_build": "pos_build", "box_build": "box_build",
+                         "row_start": "row_start", "partner": "partner", "col_start": "col_start",
+                         "col_pair": "col_pair", "spring": "spring", "pair_force": "pair_force",
+                         "pair_torque": "pair_torque", "touch": "touch"}
 
-    def _engine_state(self) -> dict:
-        return {name: getattr(self, name) for name in self.ENGINE_STATE}
+    def checkpoint_arrays(self) -> dict:
+        """Every engine array by its checkpoint name, plus ``order`` (engine index -> index in the packing)."""
+        s = self._state
+        arrays = {name: getattr(s.pairs if field in engine.PairList._fields else s, field)
+                  for name, field in self.CHECKPOINT_ARRAYS.items()}
+        arrays["order"] = self._order
+        return arrays
 
-    def _restore_engine_state(self, arrays: dict, step: int, rebuilds: int) -> None:
-        for name in self.ENGINE_STATE:
-            current = getattr(self, name)
+    def checkpoint_attributes(self) -> dict:
+        return {"dt": self.dt, "skin": self.skin, "viscous_damping": self.viscous_damping, "step": self.step,
+                "rebuilds": self.rebuilds, "sort": self.sort, "sorted_spread": self._sorted_spread,
+                "rebuilds_seen": self._rebuilds_seen}
+
+    def restore_checkpoint(self, arrays: dict, attributes: dict) -> None:
+        """Continue from ``checkpoint_arrays``/``checkpoint_attributes`` of an earlier run of the same packing.
+        A checkpoint without ``order`` (written before the engine sorted) keeps the packing's order."""
+        n = self._order.shape[0]
+        order = np.asarray(arrays.get("order", np.arange(n)), dtype=np.int64)
+        if order.shape != (n,) or not np.array_equal(np.sort(order), np.arange(n)):
+            raise fail("engine/order", f"shape {order.shape}", f"expected a permutation of {n} particles")
+        perm = self._rank[order]  # the fresh state's engine index of each checkpointed engine index
+        fresh = self._state
+        per_particle = {"radii": fresh.radii[perm], "mass": fresh.mass[perm], "kick_v": fresh.kick_v[perm],
+                        "kick_w": fresh.kick_w[perm]}
+        fields = {}
+        for name, field in self.CHECKPOINT_ARRAYS.items():
+            current = getattr(fresh.pairs if field in engine.PairList._fields else fresh, field)
             value = np.ascontiguousarray(arrays[name], dtype=current.dtype)
-            if name in ("positions", "velocities", "omegas", "forces", "torques", "box") and value.shape != current.shape:
+            if field in ("pos", "vel", "omega", "force", "torque", "box", "pos_build", "box_build") and \
+                    value.shape != current.shape:
                 raise fail(f"engine/{name}", f"shape {value.shape}", f"expected {current.shape}")
-            setattr(self, name, value)
-        self.step = int(step)
-        self.rebuilds = int(rebuilds)
+            fields[field] = value
+        pairs = engine.PairList(*(fields[f] for f in engine.PairList._fields))
+        self._state = engine.EngineState(**{f: fields[f] for f in ("pos", "vel", "omega", "force", "torque", "box",
+                                                                   "pos_build", "box_build")},
+                                         **per_particle, pairs=pairs)
+        self._inertia = self._inertia[perm]
+        self._order = order
+        self._rank[order] = np.arange(n)
+        self.step = int(attributes["step"])
+        self.rebuilds = int(attributes["rebuilds"])
+        self.sort = str(attributes.get("sort", "off"))  # before sorting existed: the same bits as then
+        self._sorted_spread = float(attributes.get("sorted_spread", self._pair_spread()))
+        self._rebuilds_seen = int(attributes.get("rebuilds_seen", self.rebuilds))

@@ -37,12 +37,13 @@ DEFAULT_MARGIN = 4  # extra neighbor slots / cell slots on top of the measured n
 
 def _full_rows(sim: Simulation):
     """The CPU half list as full sorted rows: counts (n,), partners (n, C), springs and pair forces seen from each row."""
-    n = sim.positions.shape[0]
-    rows = np.repeat(np.arange(n), np.diff(sim._row_start))
-    src = np.concatenate([rows, sim._partner])
-    dst = np.concatenate([sim._partner, rows])
-    spring = np.concatenate([sim._spring, -sim._spring])
-    pair_force = np.concatenate([sim._pair_force, -sim._pair_force])
+    q = sim.engine_state.pairs
+    n = q.row_start.shape[0] - 1
+    rows = np.repeat(np.arange(n), np.diff(q.row_start))
+    src = np.concatenate([rows, q.partner])
+    dst = np.concatenate([q.partner, rows])
+    spring = np.concatenate([q.spring, -q.spring])
+    pair_force = np.concatenate([q.pair_force, -q.pair_force])
     order = np.lexsort((dst, src))
     src, dst, spring, pair_force = src[order], dst[order], spring[order], pair_force[order]
     counts = np.bincount(src, minlength=n)
@@ -57,10 +58,11 @@ def _cell_grid(box, cut):
 
 def _cell_need(sim: Simulation, ncx: int, ncy: int) -> int:
     """Most particles in one cell for the current positions (neighbors._cells' formula)."""
+    s = sim.engine_state
     if ncx < 3 or ncy < 3:
-        return sim.positions.shape[0]
-    cx = np.minimum((sim.positions[:, 0] / sim.box[0] * ncx).astype(np.int64), ncx - 1)
-    cy = np.minimum((sim.positions[:, 1] / sim.box[1] * ncy).astype(np.int64), ncy - 1)
+        return s.pos.shape[0]
+    cx = np.minimum((s.pos[:, 0] / s.box[0] * ncx).astype(np.int64), ncx - 1)
+    cy = np.minimum((s.pos[:, 1] / s.box[1] * ncy).astype(np.int64), ncy - 1)
     return int(np.bincount(cx + ncx * cy, minlength=ncx * ncy).max())
 
 
@@ -113,8 +115,9 @@ class DeviceBatch:
         self.growth_margin = growth_margin
         self.regrowths = 0
         self.logs = [[] for _ in sims]
-        self._disk_area = [np.pi * np.sum(sim.radii**2) for sim in sims]  # for the logged packing fraction
-        counts = [sim.positions.shape[0] for sim in sims]
+        # for the logged packing fraction, summed in engine order as Simulation.packing_fraction sums
+        self._disk_area = [np.pi * np.sum(sim.engine_state.radii**2) for sim in sims]
+        counts = [sim.engine_state.pos.shape[0] for sim in sims]
         padded = [-(-n // K.BLOCK) * K.BLOCK for n in counts]
         self.first = np.concatenate([[0], np.cumsum(padded)]).astype(np.int64)
         self.counts = np.array(counts, np.int64)
@@ -142,13 +145,14 @@ class DeviceBatch:
         sys_real = np.zeros((nsys, K.N_REAL))
         cell_offset = np.concatenate([[0], np.cumsum([gx * gy for gx, gy in grids])]).astype(np.int64)
         for b, (sim, (count, src, dst, slot, spring, pair_force), (gx, gy)) in enumerate(zip(self.sims, rows, grids)):
-            f, n = int(self.first[b]), sim.positions.shape[0]
+            s = sim.engine_state  # engine order: the device sums in the CPU engine's order
+            f, n = int(self.first[b]), s.pos.shape[0]
             sl = slice(f, f + n)
             h["system"][sl] = b
-            for name, value in (("pos", sim.positions), ("vel", sim.velocities), ("omega", sim.omegas),
-                                ("force", sim.forces), ("torque", sim.torques), ("radius", sim.radii),
-                                ("mass", sim.masses), ("inertia", sim.inertia), ("kick_v", sim._kick_v),
-                                ("kick_w", sim._kick_w), ("pos_build", sim._pos_build)):
+            for name, value in (("pos", s.pos), ("vel", s.vel), ("omega", s.omega), ("force", s.force),
+                                ("torque", s.torque), ("radius", s.radii), ("mass", s.mass),
+                                ("inertia", sim.engine_inertia), ("kick_v", s.kick_v), ("kick_w", s.kick_w),
+                                ("pos_build", s.pos_build)):
                 h[name][sl] = value
             h["nbr_count"][sl] = count
             h["nbr"][f + src, slot] = f + dst
@@ -157,8 +161,8 @@ class DeviceBatch:
             sys_int[b, [K.I_FIRST, K.I_COUNT, K.I_CELL_ALLOC_X, K.I_CELL_ALLOC_Y, K.I_CELL_OFFSET, K.I_LEVER]] = \
                 f, n, gx, gy, cell_offset[b], sim.model.lever_arm_code
             self._set_model(sys_real, b, sim.model, sim.dt)
-            sys_real[b, [K.R_BOX_X, K.R_BOX_Y]] = sim.box
-            sys_real[b, [K.R_BUILD_X, K.R_BUILD_Y]] = sim._box_build
+            sys_real[b, [K.R_BOX_X, K.R_BOX_Y]] = s.box
+            sys_real[b, [K.R_BUILD_X, K.R_BUILD_Y]] = s.box_build
             sys_real[b, K.R_SKIN] = sim.skin
             sys_real[b, K.R_RMAX] = sim.r_max
         self._start = [(sim.step, sim.rebuilds) for sim in self.sims]
@@ -289,8 +293,7 @@ class DeviceBatch:
 
     def _log_entry(self, b: int, row: np.ndarray) -> dict:
         """One protocols.LOG_FIELDS row from the device's raw numbers (the CPU formulas of Simulation.contact_summary)."""
-        sim = self.sims[b]
-        n = sim.positions.shape[0]
+        n = self.sims[b].engine_state.pos.shape[0]
         bx, by = float(row[K.L_BOX_X]), float(row[K.L_BOX_Y])
         contacts, kept = int(row[K.L_CONTACTS]), int(row[K.L_KEPT])
         kept_contacts = int(row[K.L_LINKS]) // 2
@@ -379,36 +382,38 @@ class DeviceBatch:
               "sys_int", "sys_real")}
         sys_int, sys_real = h["sys_int"], h["sys_real"]
         for b, sim in enumerate(self.sims):
-            f, n = int(self.first[b]), sim.positions.shape[0]
+            old = sim.engine_state
+            f, n = int(self.first[b]), old.pos.shape[0]
             sl = slice(f, f + n)
-            for attr, name in (("positions", "pos"), ("velocities", "vel"), ("omegas", "omega"), ("forces", "force"),
-                               ("torques", "torque"), ("_pos_build", "pos_build")):
-                setattr(sim, attr, np.ascontiguousarray(h[name][sl]))
-            sim.box = sys_real[b, [K.R_BOX_X, K.R_BOX_Y]].copy()
-            sim._box_build = sys_real[b, [K.R_BUILD_X, K.R_BUILD_Y]].copy()
+            arrays = {name: np.ascontiguousarray(h[name][sl]) for name in ("pos", "vel", "omega", "force", "torque",
+                                                                          "pos_build")}
+            box = sys_real[b, [K.R_BOX_X, K.R_BOX_Y]].copy()
             partners = h["nbr"][sl].astype(np.int64) - f
             filled = np.arange(partners.shape[1])[None, :] < h["nbr_count"][sl][:, None]
             upper = filled & (partners > np.arange(n)[:, None])
-            sim._row_start = np.concatenate([[0], np.cumsum(upper.sum(axis=1))]).astype(np.int64)
-            sim._partner = np.ascontiguousarray(partners[upper])
-            sim._spring = np.ascontiguousarray(h["spring"][sl][upper])
-            sim._pair_force = np.ascontiguousarray(h["pair_force"][sl][upper])
-            sim._pair_torque = np.zeros_like(sim._pair_force)  # scratch of the threaded CPU gather, rewritten every step
-            sim._col_start, sim._col_pair = engine.transpose_pairs(sim._row_start, sim._partner)
-            sim._touch = _touching(sim)
+            row_start = np.concatenate([[0], np.cumsum(upper.sum(axis=1))]).astype(np.int64)
+            partner = np.ascontiguousarray(partners[upper])
+            pair_force = np.ascontiguousarray(h["pair_force"][sl][upper])
+            col_start, col_pair = engine.transpose_pairs(row_start, partner)
+            touch = _touching(arrays["pos"], old.radii, box, row_start, partner)
+            pairs = engine.PairList(row_start, partner, col_start, col_pair, np.ascontiguousarray(h["spring"][sl][upper]),
+                                    pair_force, np.zeros_like(pair_force),  # the threaded CPU gather's scratch
+                                    touch)
             mu = float(sys_real[b, K.R_MU])
             if mu != sim.model.mu:
                 sim.model = sim.model.with_mu(mu)
             step0, rebuilds0 = self._start[b]
-            sim.step = step0 + int(sys_int[b, K.I_MD_STEPS])
-            sim.rebuilds = rebuilds0 + int(sys_int[b, K.I_REBUILDS])
+            sim.write_engine_state(old._replace(**arrays, box=box, box_build=sys_real[b, [K.R_BUILD_X, K.R_BUILD_Y]].copy(),
+                                                pairs=pairs),
+                                   steps=step0 + int(sys_int[b, K.I_MD_STEPS]) - sim.step,
+                                   rebuilds=rebuilds0 + int(sys_int[b, K.I_REBUILDS]) - sim.rebuilds)
 
 
-def _touching(sim: Simulation) -> np.ndarray:
-    """Touch flag of each listed pair at the current positions (the contact law's own test)."""
-    rows = np.repeat(np.arange(sim.positions.shape[0]), np.diff(sim._row_start))
-    d = minimum_image(sim.positions[rows] - sim.positions[sim._partner], sim.box)
-    radsum = sim.radii[rows] + sim.radii[sim._partner]
+def _touching(pos, radii, box, row_start, partner) -> np.ndarray:
+    """Touch flag of each listed pair at the positions ``pos`` (the contact law's own test)."""
+    rows = np.repeat(np.arange(pos.shape[0]), np.diff(row_start))
+    d = minimum_image(pos[rows] - pos[partner], box)
+    radsum = radii[rows] + radii[partner]
     return d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] < radsum * radsum
 
 

@@ -641,7 +641,7 @@ def _reset_springs(sys_int, system, nbr_count, spring):
 @cuda.jit(device=True)
 def _snapshot_or_restore(sys_int, system, pos, vel, omega, force, torque, pos_build, nbr, nbr_count, spring,
                          pair_force, snap_particle, snap_nbr, snap_pair):
-    """Settling starts: copy the relaxed overshoot (Simulation._engine_state); settling failed: copy it back."""
+    """Settling starts: copy the relaxed overshoot (Simulation.copy_engine_state); settling failed: copy it back."""
     for p in range(cuda.grid(1), system.shape[0], cuda.gridsize(1)):
         b = system[p]
         if b < 0:
