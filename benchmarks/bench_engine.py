@@ -1,74 +1,112 @@
 """jamstress engine vs LAMMPS gran/hertz/history, side by side in one run on the same machine.
 
-Dense jammed-like packing (N = 16000, φ ≈ 0.84, from bench_lammps.make_dense_packing), Hertz
-parameters kn = 2e5, γn = 5000, μ = 0.5, dt = 2e-4, skin 0.1, lever arm "lammps" (the same
-arithmetic as LAMMPS). Prints particle-steps/s for both, 1 and 2 threads/ranks, and the ratios.
-Each measurement is repeated and the best of the repeats is kept (these machines are noisy).
+Dense jammed-like packing (N = 16000, φ ≈ 0.84, from bench_lammps.make_dense_packing) in the atom
+order LAMMPS wrote it (not pre-sorted: the engine sorts it itself, as LAMMPS sorts its atoms),
+Hertz parameters kn = 2e5, γn = 5000, μ = 0.5, dt = 2e-4, lever arm "lammps" (the same arithmetic
+as LAMMPS), the same skin for both (jamstress' default, 0.3 × the small radius). Rows:
 
-    LD_LIBRARY_PATH=.venv/lib .venv/bin/python benchmarks/bench_engine.py [--steps 2000] [--repeats 3]
+- 1 thread against LAMMPS' plain pair style on 1 rank;
+- jamstress' defaults (``Simulation(p, model, dt)``: threads by N) against 1 rank;
+- 2 threads against 2 MPI ranks × 1 thread;
+- 1 thread with ``sort="off"`` (the input's order inside the engine) against 1 rank.
+
+Each figure is the best of ``--repeats`` (these machines are noisy). Rates are particle-steps per
+second of wall-clock time; the single-core rows also give the ratio of process CPU time, which a
+busy machine disturbs less. Not a test.
+
+    .venv/bin/python benchmarks/bench_engine.py [--n 16000] [--steps 300] [--repeats 3]
 """
 
 import argparse
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
-
 
 sys.path.insert(0, str(Path(__file__).parent))
 
 import jamstress as js  # noqa: E402
-from bench_lammps import (DEFAULT_CONTACT, lammps_mpi_steps_per_second, lammps_steps_per_second,  # noqa: E402
-                          make_dense_packing)
+from bench_lammps import (DEFAULT_CONTACT, _pair_args, _system_commands, lammps_mpi_steps_per_second,  # noqa: E402
+                          lr, make_dense_packing)
 
 
-def jamstress_steps_per_second(packing: js.Packing, model: js.HertzMindlin, dt, n_steps, skin, threads, warmup=100,
-                               **options):
-    """(particle-steps/s of ``run(n_steps)`` after ``run(warmup)``, contacts per particle at the end);
-    ``options`` go to ``Simulation``."""
-    sim = js.Simulation(packing, model, dt=dt, skin=skin, threads=threads, check_dt=False, **options)
+def jamstress_rates(packing: js.Packing, model: js.HertzMindlin, dt, n_steps, warmup=200, **options):
+    """(wall particle-steps/s, CPU particle-steps/s, contacts per particle) of ``run(n_steps)`` after
+    ``run(warmup)``; ``options`` go to ``Simulation``."""
+    sim = js.Simulation(packing, model, dt=dt, check_dt=False, **options)
     sim.run(warmup)
-    t = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     sim.run(n_steps)
-    elapsed = time.perf_counter() - t
-    contacts = 2 * len(sim.contacts) / packing.n
-    return packing.n * n_steps / elapsed, contacts
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return packing.n * n_steps / wall, packing.n * n_steps / cpu, 2 * len(sim.contacts) / packing.n
+
+
+def lammps_rates(box, positions, radii, *, n_steps, skin, warmup=200, **contact):
+    """(wall, CPU) particle-steps/s of LAMMPS' plain gran/hertz/history on one rank, in this process."""
+    lmp = lr.open_lammps(list(lr.QUIET_ARGS))
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            data = os.path.join(tmp, "bench.data")
+            lr.write_data_file(data, box, positions, radii)
+            lmp.commands_list(_system_commands(data, skin=skin, dt=contact["dt"]))
+        args = _pair_args(contact["kn"], contact["kt"], contact["gamma_n"], contact["gamma_t"], contact["mu"],
+                          contact["dampflag"])
+        lmp.commands_list([f"pair_style gran/hertz/history {args}", "pair_coeff * *", f"run {int(warmup)}"])
+        wall, cpu = time.perf_counter(), time.process_time()
+        lmp.command(f"run {int(n_steps)} pre no post no")
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    finally:
+        lmp.close()
+    return len(radii) * n_steps / wall, len(radii) * n_steps / cpu
+
+
+def best(fn, repeats):
+    """Element-wise best (largest rate) of ``repeats`` calls returning tuples of rates."""
+    runs = [fn() for _ in range(repeats)]
+    return tuple(max(r[k] for r in runs) for k in range(len(runs[0])))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=16000)
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--skin", type=float, default=0.1)
     a = ap.parse_args(argv)
     c = DEFAULT_CONTACT
     dense = make_dense_packing(n=a.n, phi=0.84, seed=0)
-    # the same disks for both codes; jamstress numbers them along cells (as its own packings are),
-    # LAMMPS sorts atoms spatially itself (atom_modify sort, on by default)
-    packing = js.Packing(box=tuple(dense["box"]), positions=dense["positions"], radii=dense["radii"]).spatially_sorted()
+    packing = js.Packing(box=tuple(dense["box"]), positions=dense["positions"], radii=dense["radii"])
+    skin = 0.3 * float(packing.radii.min())
     model = js.HertzMindlin(kn=c["kn"], kt=c["kt"], gamma_n=c["gamma_n"], gamma_t=c["gamma_t"], mu=c["mu"],
                             tangential_damping=bool(c["dampflag"]), lever_arm="lammps")
-    common = dict(kn=c["kn"], kt=c["kt"], gamma_n=c["gamma_n"], gamma_t=c["gamma_t"], mu=c["mu"],
-                  dampflag=c["dampflag"], dt=c["dt"], n_steps=a.steps, skin=a.skin)
-    print(f"N = {a.n}, φ = {packing.packing_fraction:.3f}, {a.steps} steps, best of {a.repeats}, "
-          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
+    contact = dict(kn=c["kn"], kt=c["kt"], gamma_n=c["gamma_n"], gamma_t=c["gamma_t"], mu=c["mu"],
+                   dampflag=c["dampflag"], dt=c["dt"])
+    default_threads = js.Simulation(packing, model, dt=c["dt"], check_dt=False).threads
+    print(f"N = {a.n}, φ = {packing.packing_fraction:.3f}, input in LAMMPS' atom order, {a.steps} steps, best of "
+          f"{a.repeats}, {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}, defaults: {default_threads} "
+          f"thread(s), jamstress {js.__version__}")
+    one_rank = best(lambda: lammps_rates(dense["box"], dense["positions"], dense["radii"], n_steps=a.steps,
+                                         skin=skin, **contact), a.repeats)
     rows = []
-    for threads in (1, 2):
-        ours, z = max(jamstress_steps_per_second(packing, model, c["dt"], a.steps, a.skin, threads) for _ in range(a.repeats))
-        theirs = max(lammps_steps_per_second(dense["box"], dense["positions"], dense["radii"], threads=threads, **common)
-                     for _ in range(a.repeats))
-        rows.append((f"{threads} thread{'s' if threads > 1 else ''} (LAMMPS {'plain' if threads == 1 else 'omp'})",
-                     ours, theirs, z))
-    try:
-        mpi = max(lammps_mpi_steps_per_second(dense["box"], dense["positions"], dense["radii"], ranks=2, **common)
-                  for _ in range(a.repeats))
-        rows.append(("2 cores (LAMMPS 2 MPI ranks)", rows[1][1], mpi, rows[1][3]))
-    except Exception as exc:  # MPI launch can fail on some machines; the thread rows still stand
-        print(f"LAMMPS with 2 MPI ranks: not measured ({exc})")
-    print(f"{'cores':34s} {'jamstress p-steps/s':>20s} {'LAMMPS p-steps/s':>18s} {'ratio':>7s}  contacts/particle")
-    for name, ours, theirs, z in rows:
-        print(f"{name:34s} {ours:20.3e} {theirs:18.3e} {ours / theirs:7.2f}  {z:.2f}")
+    for name, options in (("1 thread", dict(threads=1)), ("defaults", {}),
+                          ("1 thread, sort='off'", dict(threads=1, sort="off"))):
+        wall, cpu, z = best(lambda: jamstress_rates(packing, model, c["dt"], a.steps, skin=skin, **options), a.repeats)
+        single = options.get("threads", default_threads) == 1
+        rows.append((f"{name} vs LAMMPS 1 rank", wall, one_rank[0], cpu / one_rank[1] if single else None, z))
+    if os.cpu_count() >= 2:
+        wall, _, z = best(lambda: jamstress_rates(packing, model, c["dt"], a.steps, skin=skin, threads=2), a.repeats)
+        try:
+            mpi = max(lammps_mpi_steps_per_second(dense["box"], dense["positions"], dense["radii"], ranks=2,
+                                                  n_steps=a.steps, skin=skin, warmup=200, **contact)
+                      for _ in range(a.repeats))
+            rows.append(("2 threads vs LAMMPS 2 MPI ranks", wall, mpi, None, z))
+        except Exception as exc:  # an MPI launch can fail on some machines; the other rows still stand
+            print(f"LAMMPS with 2 MPI ranks: not measured ({exc})")
+    print(f"{'row':38s} {'jamstress p-steps/s':>20s} {'LAMMPS p-steps/s':>17s} {'wall ratio':>11s} {'CPU ratio':>10s}"
+          "  contacts/particle")
+    for name, ours, theirs, cpu_ratio, z in rows:
+        cpu_text = f"{cpu_ratio:10.2f}" if cpu_ratio is not None else f"{'–':>10s}"
+        print(f"{name:38s} {ours:20.3e} {theirs:17.3e} {ours / theirs:11.2f} {cpu_text}  {z:.2f}")
 
 
 if __name__ == "__main__":

@@ -178,8 +178,8 @@ def section_identity(size, out, first):
     batch = DeviceBatch([again])
     batch.run(size["parity_steps"])
     batch.download()
-    out["bitwise_identical"] = {name: bool(np.array_equal(getattr(first, name), getattr(again, name)))
-                                for name in ("positions", "velocities", "omegas", "forces", "torques", "_spring")}
+    out["bitwise_identical"] = {name: bool(np.array_equal(first.checkpoint_arrays()[name], again.checkpoint_arrays()[name]))
+                                for name in ("positions", "velocities", "omegas", "forces", "torques", "spring")}
 
 
 def gpu_rate(packings, steps):

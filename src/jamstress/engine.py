@@ -100,6 +100,79 @@ def _pair_forces_impl(pos, vel, omega, radii, mass, box, row_start, partner, spr
             spring[k, 1] = sy
 
 
+BLOCK_ROWS = 64  # rows per block of the threaded vectorised pair pass
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def pair_forces_blocked(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, gamma_n, gamma_t, mu,
+                        lever, dt, pair_force, pair_torque, touch):
+    """``pair_forces`` of a step (history updated), threaded over blocks of BLOCK_ROWS rows: each block
+    packs its touching pairs and runs the inlined contact law over them (vectorised, as the serial
+    dense kernel does); the same values in the same slots, so the same bits as ``pair_forces``."""
+    n = pos.shape[0]
+    lx = box[0]
+    ly = box[1]
+    for block in prange((n + BLOCK_ROWS - 1) // BLOCK_ROWS):
+        first = block * BLOCK_ROWS
+        last = min(n, first + BLOCK_ROWS)
+        width = row_start[last] - row_start[first]
+        values = np.empty((12, width))
+        slots = np.empty(width, np.int64)
+        m = 0
+        for i in range(first, last):
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            ri = radii[i]
+            for k in range(row_start[i], row_start[i + 1]):
+                j = partner[k]
+                dx = _min_image(xi - pos[j, 0], lx)
+                dy = _min_image(yi - pos[j, 1], ly)
+                radsum = ri + radii[j]
+                if dx * dx + dy * dy >= radsum * radsum:  # apart: what the pair law returns
+                    touch[k] = False
+                    pair_force[k, 0] = 0.0
+                    pair_force[k, 1] = 0.0
+                    spring[k, 0] = 0.0
+                    spring[k, 1] = 0.0
+                    pair_torque[k, 0] = 0.0
+                    pair_torque[k, 1] = 0.0
+                    continue
+                values[0, m] = dx
+                values[1, m] = dy
+                values[2, m] = vel[i, 0] - vel[j, 0]
+                values[3, m] = vel[i, 1] - vel[j, 1]
+                values[4, m] = omega[i]
+                values[5, m] = omega[j]
+                values[6, m] = ri
+                values[7, m] = radii[j]
+                values[8, m] = mass[i]
+                values[9, m] = mass[j]
+                values[10, m] = spring[k, 0]
+                values[11, m] = spring[k, 1]
+                slots[m] = k
+                m += 1
+        for q in range(m):
+            _, fx, fy, ti, tj, sx, sy = pair_law_inline(
+                values[0, q], values[1, q], values[2, q], values[3, q], values[4, q], values[5, q], values[6, q],
+                values[7, q], values[8, q], values[9, q], values[10, q], values[11, q],
+                kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
+            values[0, q] = fx
+            values[1, q] = fy
+            values[2, q] = ti
+            values[3, q] = tj
+            values[4, q] = sx
+            values[5, q] = sy
+        for q in range(m):
+            k = slots[q]
+            touch[k] = True
+            pair_force[k, 0] = values[0, q]
+            pair_force[k, 1] = values[1, q]
+            pair_torque[k, 0] = values[2, q]
+            pair_torque[k, 1] = values[3, q]
+            spring[k, 0] = values[4, q]
+            spring[k, 1] = values[5, q]
+
+
 def _gather_impl(row_start, col_start, col_pair, pair_force, pair_torque, force, torque):
     """Per-particle sums over partners in ascending index order: force (N,2), torque (N,)."""
     n = force.shape[0]
@@ -598,8 +671,8 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
             if fastest > v_bound2:
                 left = 1
         elif parallel:
-            pair_forces(pos, vel, omega, radii, mass, box, row_start, partner, spring,
-                        kn, kt, gamma_n, gamma_t, mu, lever, dt, True, pair_force, pair_torque, touch)
+            pair_forces_blocked(pos, vel, omega, radii, mass, box, row_start, partner, spring,
+                                kn, kt, gamma_n, gamma_t, mu, lever, dt, pair_force, pair_torque, touch)
             gather(row_start, col_start, col_pair, pair_force, pair_torque, force, torque)
             f2, t1 = _kick(vel, omega, force, torque, kick_v, kick_w, keep, damped)
         else:

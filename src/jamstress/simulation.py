@@ -124,6 +124,7 @@ class Simulation:
         self._with_threads(self._setup, packing.contacts)
         self._sorted_spread = self._pair_spread()
         self._rebuilds_seen = 0
+        self.sorts = 0  # renumberings after construction (diagnostic)
 
     # ------------------------------------------------------------------ internals
     def _kick_coefficients(self, packing: Packing) -> tuple[np.ndarray, np.ndarray]:
@@ -199,12 +200,16 @@ class Simulation:
         q.spring[slot[found]] = sign[found] * contacts.spring[found]
 
     def _resort_if_mixed(self) -> None:
-        """``sort="auto"``: renumber the particles spatially once pairs have spread far apart in index."""
+        """``sort="auto"``: renumber the particles once listed pairs have spread far apart in index."""
         if self.sort != "auto" or self.rebuilds == self._rebuilds_seen:
             return
         self._rebuilds_seen = self.rebuilds
-        if self._pair_spread() <= RESORT_SPREAD * max(self._sorted_spread, 1.0):
-            return
+        if self._pair_spread() > RESORT_SPREAD * max(self._sorted_spread, 1.0):
+            self.renumber()
+
+    def renumber(self) -> None:
+        """Renumber the engine's particles along ``neighbors.spatial_order`` now (what ``sort="auto"`` does once
+        disks have mixed). Views, contacts and the physics are unchanged; later bits follow the new order."""
         s = self._state
         perm = spatial_order(s.pos, s.box, self._sort_cell()).astype(np.int64)  # new engine index -> old
         rank = np.empty_like(perm)
@@ -218,6 +223,7 @@ class Simulation:
         self._order = self._order[perm]
         self._rank[self._order] = np.arange(perm.shape[0])
         self._sorted_spread = self._pair_spread()
+        self.sorts += 1
 
     def _run(self, n_steps: int, force_tol: float) -> int:
         offload = backends.load(self.backend)  # None: the CPU engine below; else imported on first use
@@ -475,7 +481,7 @@ class Simulation:
     def checkpoint_attributes(self) -> dict:
         return {"dt": self.dt, "skin": self.skin, "viscous_damping": self.viscous_damping, "step": self.step,
                 "rebuilds": self.rebuilds, "sort": self.sort, "sorted_spread": self._sorted_spread,
-                "rebuilds_seen": self._rebuilds_seen}
+                "rebuilds_seen": self._rebuilds_seen, "sorts": self.sorts}
 
     def restore_checkpoint(self, arrays: dict, attributes: dict) -> None:
         """Continue from ``checkpoint_arrays``/``checkpoint_attributes`` of an earlier run of the same packing.
@@ -508,3 +514,4 @@ class Simulation:
         self.sort = str(attributes.get("sort", "off"))  # before sorting existed: the same bits as then
         self._sorted_spread = float(attributes.get("sorted_spread", self._pair_spread()))
         self._rebuilds_seen = int(attributes.get("rebuilds_seen", self.rebuilds))
+        self.sorts = int(attributes.get("sorts", 0))
