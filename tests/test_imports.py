@@ -10,15 +10,9 @@ loaded by name (``jamstress.backends.load``), which is not an import statement: 
 import ast
 from pathlib import Path
 
-import pytest
-
 import jamstress
 
 PACKAGE = Path(jamstress.__file__).parent
-
-# issue 19 item 2 (engine state and h5 below Packing and Simulation) removes these edges: h5 imports
-# Packing and Simulation, and they import h5 inside save/load
-PENDING = {("jamstress.packing", "jamstress.h5"), ("jamstress.simulation", "jamstress.h5")}
 
 
 def import_graph() -> dict:
@@ -85,18 +79,9 @@ def cycles(graph: dict) -> list:
 def test_the_parser_sees_top_level_and_in_function_imports():
     graph = import_graph()
     assert "jamstress.stress._geometry" in graph["jamstress.stress._spectra"]  # top level
-    assert "jamstress.h5" in graph["jamstress.simulation"]  # inside Simulation.save
+    assert "jamstress.h5" in graph["jamstress.io.commands"]  # inside export_lammps
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
-def test_no_import_cycles_besides_the_pending_engine_state_edges():
-    graph = import_graph()
-    for source, target in PENDING:
-        graph[source].discard(target)
-    assert cycles(graph) == []
-
-
-@pytest.mark.xfail(strict=True, reason="issue 19 item 2 (lead): h5 below Packing and Simulation; "
-                   "when this passes, empty PENDING and remove this marker")
-def test_no_import_cycles_at_all():
+def test_no_import_cycles():
     assert cycles(import_graph()) == []

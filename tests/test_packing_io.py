@@ -125,7 +125,7 @@ def test_hdf5_round_trip_is_exact(tmp_path):
     assert r.metadata["protocol"] == "test"
     from jamstress.h5 import load_model
 
-    assert load_model(path) == model
+    assert js.HertzMindlin.from_dict(load_model(path)) == model
     with h5py.File(path) as f:
         assert f.attrs["format"] == "jamstress" and f.attrs["schema_version"] == 1
         assert f.attrs["jamstress_version"] == js.__version__

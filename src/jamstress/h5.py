@@ -1,6 +1,9 @@
 """HDF5 files of packings and simulation checkpoints (schema: docs/hdf5_schema.md).
 
-Writes are atomic: the file is written under a temporary name in the target directory and
+This module knows files, groups and plain dicts of arrays and attributes, not the objects stored:
+a packing is the dict of ``Packing.to_record``, a model the dict of ``HertzMindlin.to_dict``, a
+checkpoint's engine the arrays and attributes of ``Simulation.checkpoint_arrays/attributes``; the
+classes build themselves from what is read here. Writes are atomic: the file is written under a temporary name in the target directory and
 renamed over the target only when complete, so a failed save leaves any existing file intact.
 """
 
@@ -19,8 +22,6 @@ import numpy as np
 from ._umask import umask_file_mode
 from ._version import __version__
 from .errors import JamstressError
-from .model import HertzMindlin
-from .packing import Contacts, Packing, WallContacts
 
 FORMAT = "jamstress"
 SCHEMA_VERSION = 1
@@ -88,23 +89,22 @@ def _read(f, name, path):
         raise JamstressError(f"{path}: dataset /{name} is damaged: {str(exc).splitlines()[0]}") from None
 
 
-def _write_packing(f, packing: Packing, model: HertzMindlin | None, metadata: dict | None) -> None:
+def write_packing_group(f, record: dict, model: dict | None, metadata: dict | None) -> None:
+    """Group /packing from ``record`` (``Packing.to_record``); the model (a dict) and the packing's
+    metadata updated with ``metadata`` as JSON attributes of the file."""
     g = f.create_group("packing")
-    g.create_dataset("box", data=np.array(packing.box))
+    g.create_dataset("box", data=np.array(record["box"]))
     for name in PARTICLE_FIELDS:
-        g.create_dataset(name, data=getattr(packing, name))
-    g.attrs["convention"] = packing.convention
-    g.attrs["density"] = packing.density
-    c = g.create_group("contacts")
-    for name in CONTACT_FIELDS:
-        c.create_dataset(name, data=getattr(packing.contacts, name))
-    g.attrs["periodic"] = packing.periodic
-    w = g.create_group("wall_contacts")
-    for name in WALL_FIELDS:
-        w.create_dataset(name, data=getattr(packing.wall_contacts, name))
+        g.create_dataset(name, data=record[name])
+    for name in ("convention", "density", "periodic"):
+        g.attrs[name] = record[name]
+    for group, fields in (("contacts", CONTACT_FIELDS), ("wall_contacts", WALL_FIELDS)):
+        c = g.create_group(group)
+        for name in fields:
+            c.create_dataset(name, data=record[group][name])
     if model is not None:
-        f.attrs["model"] = json.dumps(model.to_dict())
-    meta = dict(packing.metadata)
+        f.attrs["model"] = json.dumps(model)
+    meta = dict(record["metadata"])
     meta.update(metadata or {})
     try:
         f.attrs["metadata"] = json.dumps(meta)
@@ -112,45 +112,45 @@ def _write_packing(f, packing: Packing, model: HertzMindlin | None, metadata: di
         raise JamstressError(f"metadata: not JSON-serialisable ({exc})") from None
 
 
-def _read_packing(f, path) -> Packing:
-    fields = {name: _read(f, f"packing/{name}", path) for name in PARTICLE_FIELDS}
-    contacts = Contacts(**{name: _read(f, f"packing/contacts/{name}", path) for name in CONTACT_FIELDS})
+def read_packing_group(f, path) -> dict:
+    """The record written by ``write_packing_group`` (the input of ``Packing.from_record``)."""
+    record = {name: _read(f, f"packing/{name}", path) for name in PARTICLE_FIELDS}
+    record["box"] = tuple(_read(f, "packing/box", path))
+    record["contacts"] = {name: _read(f, f"packing/contacts/{name}", path) for name in CONTACT_FIELDS}
     g = f["packing"]
-    walls = None
-    if "wall_contacts" in g:
-        walls = WallContacts(**{name: _read(f, f"packing/wall_contacts/{name}", path) for name in WALL_FIELDS})
+    record["wall_contacts"] = ({name: _read(f, f"packing/wall_contacts/{name}", path) for name in WALL_FIELDS}
+                               if "wall_contacts" in g else None)
     try:
-        meta = json.loads(f.attrs.get("metadata", "{}"))
+        record["metadata"] = json.loads(f.attrs.get("metadata", "{}"))
     except json.JSONDecodeError:
         raise JamstressError(f"{path}: attribute 'metadata' is not valid JSON") from None
     try:
-        return Packing(box=tuple(_read(f, "packing/box", path)), contacts=contacts, convention=str(g.attrs["convention"]),
-                       density=float(g.attrs["density"]), metadata=meta,
-                       periodic=bool(g.attrs.get("periodic", True)), wall_contacts=walls, **fields)
-    except JamstressError as exc:
-        raise JamstressError(f"{path}: {exc}") from None
+        record["convention"] = str(g.attrs["convention"])
+        record["density"] = float(g.attrs["density"])
     except KeyError as exc:
         raise JamstressError(f"{path}: missing attribute {exc} of /packing") from None
+    record["periodic"] = bool(g.attrs.get("periodic", True))
+    return record
 
 
-def save_packing(path, packing: Packing, *, model: HertzMindlin | None = None, metadata: dict | None = None) -> Path:
-    """Write ``packing`` (and optionally its model and extra metadata) to ``path`` atomically."""
+def save_packing(path, record: dict, *, model: dict | None = None, metadata: dict | None = None) -> Path:
+    """Write a packing record (and optionally a model dict and extra metadata) to ``path`` atomically."""
     with atomic_h5(path) as f:
         f.attrs["kind"] = "packing"
-        _write_packing(f, packing, model, metadata)
+        write_packing_group(f, record, model, metadata)
     return Path(path)
 
 
-def load_packing(path) -> Packing:
+def load_packing_record(path) -> dict:
     with open_jamstress(path, "packing") as f:
-        return _read_packing(f, path)
+        return read_packing_group(f, path)
 
 
-def load_model(path) -> HertzMindlin | None:
-    """The model stored with a packing or checkpoint, or None."""
+def load_model(path) -> dict | None:
+    """The model dict stored with a packing or checkpoint (``HertzMindlin.from_dict`` reads it), or None."""
     with open_jamstress(path) as f:
         text = f.attrs.get("model")
-        return None if text is None else HertzMindlin.from_dict(json.loads(text))
+        return None if text is None else json.loads(text)
 
 
 def load_metadata(path) -> dict:
@@ -158,47 +158,38 @@ def load_metadata(path) -> dict:
         return json.loads(f.attrs.get("metadata", "{}"))
 
 
-def save_simulation(path, sim, metadata: dict | None = None, extra=None) -> Path:
-    """Checkpoint: the packing, the model, and /engine with ``sim.checkpoint_arrays()`` as datasets and
-    ``sim.checkpoint_attributes()`` (dt, skin, step, …) as attributes.
-
-    ``extra(f)``, if given, writes more groups into the open file before it is renamed into place.
-    """
+def save_checkpoint(path, record: dict, model: dict, engine_arrays: dict, engine_attributes: dict,
+                    metadata: dict | None = None, extra=None) -> Path:
+    """Checkpoint: the packing record, the model dict, and group /engine with ``engine_arrays`` as datasets
+    and ``engine_attributes`` as attributes. ``extra(f)``, if given, writes more groups into the open
+    file before it is renamed into place."""
     with atomic_h5(path) as f:
         f.attrs["kind"] = "checkpoint"
         if extra is not None:
             extra(f)
-        _write_packing(f, sim.packing, sim.model, metadata)
+        write_packing_group(f, record, model, metadata)
         e = f.create_group("engine")
-        for name, value in sim.checkpoint_attributes().items():
+        for name, value in engine_attributes.items():
             e.attrs[name] = value
-        for name, arr in sim.checkpoint_arrays().items():
+        for name, arr in engine_arrays.items():
             e.create_dataset(name, data=arr)
     return Path(path)
 
 
-def load_simulation(path, *, threads: int | None = None):
-    from .simulation import Simulation
-
+def load_checkpoint(path, required_attributes=("dt", "skin", "step", "rebuilds")) -> dict:
+    """What ``save_checkpoint`` wrote: {"packing": record, "model": dict, "engine_arrays": {...},
+    "engine_attributes": {...}}, or a one-line JamstressError naming what is missing."""
     with open_jamstress(path, "checkpoint") as f:
-        packing = _read_packing(f, path)
+        record = read_packing_group(f, path)
         text = f.attrs.get("model")
         if text is None:
             raise JamstressError(f"{path}: checkpoint without a model (attribute 'model')")
-        model = HertzMindlin.from_dict(json.loads(text))
         if "engine" not in f:
             raise JamstressError(f"{path}: missing group /engine")
         e = f["engine"]
         attributes = {name: value.item() if hasattr(value, "item") else value for name, value in e.attrs.items()}
-        missing = [name for name in ("dt", "skin", "step", "rebuilds") if name not in attributes]
+        missing = [name for name in required_attributes if name not in attributes]
         if missing:
             raise JamstressError(f"{path}: missing attribute '{missing[0]}' of /engine")
-        names = list(Simulation.CHECKPOINT_ARRAYS) + (["order"] if "order" in e else [])
-        arrays = {name: _read(f, f"engine/{name}", path) for name in names}
-    sim = Simulation(packing, model, float(attributes["dt"]), skin=float(attributes["skin"]), threads=threads,
-                     check_dt=False, viscous_damping=float(attributes.get("viscous_damping", 0.0)))
-    try:
-        sim.restore_checkpoint(arrays, attributes)
-    except JamstressError as exc:
-        raise JamstressError(f"{path}: {exc}") from None
-    return sim
+        arrays = {name: _read(f, f"engine/{name}", path) for name in e}
+    return {"packing": record, "model": json.loads(text), "engine_arrays": arrays, "engine_attributes": attributes}

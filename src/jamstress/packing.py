@@ -16,7 +16,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from .errors import fail
+from . import h5
+from .errors import JamstressError, fail
 from .geometry import min_image
 from .neighbors import spatial_order
 
@@ -344,18 +345,36 @@ class Packing:
                             inertia=self.inertia[order], ids=self.ids[order], contacts=contacts, wall_contacts=walls)
 
     # ------------------------------------------------------------------ files
-    def save(self, path, *, model=None, metadata: dict | None = None) -> Path:
-        """Write to HDF5 atomically (see docs/hdf5_schema.md); returns the path."""
-        from .h5 import save_packing
+    def to_record(self) -> dict:
+        """The packing as a plain dict of arrays and scalars (what ``h5`` writes; ``from_record`` reads it)."""
+        record = {name: getattr(self, name) for name in h5.PARTICLE_FIELDS}
+        record.update(box=tuple(self.box), convention=self.convention, density=self.density, periodic=self.periodic,
+                      metadata=dict(self.metadata),
+                      contacts={name: getattr(self.contacts, name) for name in h5.CONTACT_FIELDS},
+                      wall_contacts={name: getattr(self.wall_contacts, name) for name in h5.WALL_FIELDS})
+        return record
 
-        return save_packing(path, self, model=model, metadata=metadata)
+    @classmethod
+    def from_record(cls, record: dict) -> "Packing":
+        walls = record.get("wall_contacts")
+        return cls(**{name: record[name] for name in h5.PARTICLE_FIELDS}, box=tuple(record["box"]),
+                   contacts=Contacts(**record["contacts"]), convention=record["convention"], density=record["density"],
+                   metadata=record["metadata"], periodic=record["periodic"],
+                   wall_contacts=None if walls is None else WallContacts(**walls))
+
+    def save(self, path, *, model=None, metadata: dict | None = None) -> Path:
+        """Write to HDF5 atomically (see docs/hdf5_schema.md), with the model (a HertzMindlin) if given."""
+        return h5.save_packing(path, self.to_record(), model=None if model is None else model.to_dict(),
+                               metadata=metadata)
 
     @classmethod
     def load(cls, path) -> "Packing":
         """Read a packing written by ``save`` (or by a simulation checkpoint)."""
-        from .h5 import load_packing
-
-        return load_packing(path)
+        record = h5.load_packing_record(path)
+        try:
+            return cls.from_record(record)
+        except JamstressError as exc:
+            raise JamstressError(f"{path}: {exc}") from None
 
 
 def default_masses(radii: np.ndarray, convention: str, density: float) -> np.ndarray:

@@ -44,7 +44,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import backends
 from .errors import JamstressError, fail
-from .h5 import _write_packing, atomic_h5, open_jamstress, save_simulation
+from .h5 import atomic_h5, open_jamstress, write_packing_group
 from .model import HertzMindlin
 from .packing import Packing
 from .simulation import Simulation
@@ -119,7 +119,7 @@ class CompressionResult:
         meta = {"compression": self.summary, "settings": self.settings.model_dump()}
         with atomic_h5(path) as f:
             f.attrs["kind"] = "packing"
-            _write_packing(f, self.packing, self.model, meta)
+            write_packing_group(f, self.packing.to_record(), self.model.to_dict(), meta)
             _write_log(f, self.log)
         return Path(path)
 
@@ -225,7 +225,7 @@ class Compressor:
             g.attrs["state"] = json.dumps(state)
             _write_log(f, self.log)
 
-        return save_simulation(path, self.sim, extra=extra)
+        return self.sim.save(path, extra=extra)
 
     @classmethod
     def resume(cls, checkpoint, *, checkpoint_interval: float = 300.0, progress=None,

@@ -7,8 +7,8 @@ import math
 import numba
 import numpy as np
 
-from . import backends, engine
-from .errors import fail
+from . import backends, engine, h5
+from .errors import JamstressError, fail
 from .model import HertzMindlin
 from .neighbors import spatial_order
 from .packing import INERTIA_FACTOR, Contacts, Packing
@@ -450,18 +450,29 @@ class Simulation:
         self.sparse_steps += int(sparse_steps)
 
     # ------------------------------------------------------------------ checkpoints
-    def save(self, path, metadata: dict | None = None):
-        """Write a checkpoint (state, history, forces, model, dt, step) atomically; ``load`` resumes bit-exactly."""
-        from .h5 import save_simulation
-
-        return save_simulation(path, self, metadata=metadata)
+    def save(self, path, metadata: dict | None = None, extra=None):
+        """Write a checkpoint (state, history, forces, model, dt, step) atomically; ``load`` resumes bit-exactly.
+        ``extra(f)`` may write more groups into the open HDF5 file (a protocol's own state)."""
+        return h5.save_checkpoint(path, self.packing.to_record(), self.model.to_dict(), self.checkpoint_arrays(),
+                                  self.checkpoint_attributes(), metadata=metadata, extra=extra)
 
     @classmethod
     def load(cls, path, *, threads: int | None = None) -> "Simulation":
         """Resume from a checkpoint written by ``save``: the continued run equals an uninterrupted one bitwise."""
-        from .h5 import load_simulation
-
-        return load_simulation(path, threads=threads)
+        record = h5.load_checkpoint(path)
+        attributes = record["engine_attributes"]
+        try:
+            sim = cls(Packing.from_record(record["packing"]), HertzMindlin.from_dict(record["model"]),
+                      float(attributes["dt"]), skin=float(attributes["skin"]), threads=threads, check_dt=False,
+                      viscous_damping=float(attributes.get("viscous_damping", 0.0)))
+            arrays = record["engine_arrays"]
+            missing = [name for name in cls.CHECKPOINT_ARRAYS if name not in arrays]
+            if missing:
+                raise JamstressError(f"missing dataset /engine/{missing[0]}")
+            sim.restore_checkpoint(arrays, attributes)
+        except JamstressError as exc:
+            raise JamstressError(f"{path}: {exc}") from None
+        return sim
 
     # every array that the next step reads, by its name in a checkpoint (an EngineState field, or of its pairs)
     CHECKPOINT_ARRAYS = {"positions": "pos", "velocities": "vel", "omegas": "omega", "forces": "force",

@@ -59,13 +59,16 @@ def export_lammps(packing_file, output, *, dt: float | None = None, history=None
     ``<output>.in``) with the model stored in the packing file (or ``model``).
     """
     from ..h5 import load_model
+    from ..model import HertzMindlin
     from ..packing import Packing
 
     packing = Packing.load(packing_file)
     output = Path(output)
     snippet = None
     if dt is not None:
-        model = model if model is not None else load_model(packing_file)
+        if model is None:
+            stored = load_model(packing_file)
+            model = None if stored is None else HertzMindlin.from_dict(stored)
         if model is None:
             raise JamstressError(f"{packing_file}: no model stored with the packing; pass one for the LAMMPS input snippet")
         snippet = lammps_input_snippet(packing, model, dt, data_file=output.name)
