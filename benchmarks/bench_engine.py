@@ -18,6 +18,7 @@ busy machine disturbs less. Not a test.
 """
 
 import argparse
+import inspect
 import os
 import sys
 import tempfile
@@ -88,8 +89,10 @@ def main(argv=None):
     one_rank = best(lambda: lammps_rates(dense["box"], dense["positions"], dense["radii"], n_steps=a.steps,
                                          skin=skin, **contact), a.repeats)
     rows = []
-    for name, options in (("1 thread", dict(threads=1)), ("defaults", {}),
-                          ("1 thread, sort='off'", dict(threads=1, sort="off"))):
+    variants = [("1 thread", dict(threads=1)), ("defaults", {})]
+    if "sort" in inspect.signature(js.Simulation).parameters:  # older engines kept the input order
+        variants.append(("1 thread, sort='off'", dict(threads=1, sort="off")))
+    for name, options in variants:
         wall, cpu, z = best(lambda: jamstress_rates(packing, model, c["dt"], a.steps, skin=skin, **options), a.repeats)
         single = options.get("threads", default_threads) == 1
         rows.append((f"{name} vs LAMMPS 1 rank", wall, one_rank[0], cpu / one_rank[1] if single else None, z))

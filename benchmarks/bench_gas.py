@@ -31,7 +31,7 @@ def cold_gas(n, phi, speed, seed=0):
     f = np.sqrt(0.84 / phi)
     velocities = speed / np.sqrt(2.0) * np.random.default_rng(seed).normal(size=(n, 2))
     return js.Packing(box=tuple(f * np.asarray(dense["box"])), positions=f * dense["positions"],
-                      radii=dense["radii"], velocities=velocities).spatially_sorted()
+                      radii=dense["radii"], velocities=velocities)  # LAMMPS' atom order: the engine sorts
 
 
 def main(argv=None):

@@ -26,7 +26,9 @@ STATE = ("positions", "velocities", "omegas", "forces", "torques", "_spring", "_
 
 
 def _state(sim, prefix=""):
-    out = {prefix + name: np.asarray(getattr(sim, name)).copy() for name in STATE}
+    """The engine arrays (engine order, as the device sums) under the names of STATE."""
+    arrays = sim.checkpoint_arrays()
+    out = {prefix + name: np.asarray(arrays[name.lstrip("_")]).copy() for name in STATE}
     out[prefix + "rebuilds"] = np.array(sim.rebuilds)
     out[prefix + "step"] = np.array(sim.step)
     return out

@@ -234,8 +234,8 @@ class TestRealGPU:
             batch.run(200)
             batch.download()
             runs.append(sim)
-        for name in ("positions", "velocities", "omegas", "forces", "torques", "_spring"):
-            assert np.array_equal(getattr(runs[0], name), getattr(runs[1], name)), name
+        for name in ("positions", "velocities", "omegas", "forces", "torques", "spring"):
+            assert np.array_equal(runs[0].checkpoint_arrays()[name], runs[1].checkpoint_arrays()[name]), name
         scale = np.abs(cpu.forces).max()
         assert np.abs(runs[0].forces - cpu.forces).max() <= 1e-9 * scale
         assert np.abs(naive.min_image(runs[0].positions - cpu.positions, cpu.box)).max() <= 1e-12

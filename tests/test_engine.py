@@ -233,8 +233,8 @@ def test_two_runs_equal_one_and_save_load_resumes_bitwise(tmp_path):
     two.run(1000)
     for sim in (two, resumed):
         assert sim.step == 2000
-        for name in ("positions", "velocities", "omegas", "forces", "torques", "_spring"):
-            assert np.array_equal(getattr(sim, name), getattr(one, name)), name
+        for name in ("positions", "velocities", "omegas", "forces", "torques", "spring"):
+            assert np.array_equal(sim.checkpoint_arrays()[name], one.checkpoint_arrays()[name]), name
 
 
 def test_affine_deformation_keeps_neighbor_list_valid():
