@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 import jamstress.stress as st
-from jamstress.stress._circles import window
+from jamstress.stress._circles import disk_window
 from jamstress.stress._densities import density_fields, half_plane
 from jamstress.stress._variance import _auto_nmax
 
@@ -31,7 +31,7 @@ def per_mode_variance(packing, R, n_max, tol):
     half = half_plane(n_max, n_max)
     v, mv = np.empty(R.size), np.empty(R.size)
     for t, r in enumerate(R):
-        w2 = window(K, r) ** 2
+        w2 = disk_window(K, r) ** 2
         v[t] = np.sum(power_nz * w2)
         mv[t] = np.sum(2.0 * (w2[half] * power[half]) ** 2)
     return v, np.sqrt(mv)

@@ -14,7 +14,7 @@ from ._fit import Exponent, FitResult, fit_eta, fit_exponent, fit_nu
 from ._fourier import (fourier_pressure, fourier_stress, fourier_stress_at, fourier_torque,
                        gauss_legendre_error_bound, node_count, nufft_plan_info, wavevectors)
 from ..geometry import minimum_image
-from ._circles import chord_fractions, circle_averages, window
+from ._circles import chord_fractions, circle_averages, disk_window
 from ._geometry import ContactGeometry, box_stress, contact_geometry, net_forces, net_torques, pressure
 from ._spectra import (CrossSpectrum, Isotropy, Spectrum, cross_spectrum, density_fields,
                        pressure_spectrum, spectrum_isotropy, torque_spectrum)
@@ -28,7 +28,7 @@ __all__ = [
     "split_segments", "window_1d", "windowed_fields", "CrossSpectrum", "DecompositionCheck", "Exponent", "FitResult",
     "Isotropy", "Spectrum", "Variance", "balance_residual", "box_stress", "chord_fractions",
     "circle_averages", "contact_geometry", "cross_spectrum", "decomposition", "decomposition_residual",
-    "density_fields", "fit_eta", "fit_exponent", "fit_nu", "fourier_pressure", "fourier_stress",
+    "density_fields", "disk_window", "fit_eta", "fit_exponent", "fit_nu", "fourier_pressure", "fourier_stress",
     "fourier_stress_at", "fourier_torque", "gauss_legendre_error_bound", "minimum_image", "net_forces",
     "net_torques", "node_count", "nufft_plan_info", "particle_transform", "pressure", "pressure_spectrum",
     "pressure_variance", "spectrum_isotropy", "synthetic", "torque_spectrum", "torque_variance", "wavevectors",

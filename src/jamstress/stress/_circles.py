@@ -3,7 +3,7 @@
 X(R; c) = (prefactor/πR²) Σ_c w_c ℓ_c(R, c), ℓ_c the fraction of segment c inside the circle of
 radius R about c (analytic segment–circle intersection), with the weights and prefactors of
 ``_densities.CONTACT_WEIGHTS``. Periodic frames use minimum-image distances (so R ≤ L/2 −
-max|r_c|/2); walled frames plain ones. ``window`` is the Fourier transform of the normalised
+max|r_c|/2); walled frames plain ones. ``disk_window`` is the Fourier transform of the normalised
 disk, w_R(k) = 2 J₁(kR)/(kR), through which the same average reads Σ_k X_k w_R(k) e^{ik·c}.
 """
 
@@ -18,7 +18,7 @@ from ._densities import CONTACT_WEIGHTS
 from ._geometry import _periodic
 
 
-def window(k, R) -> np.ndarray:
+def disk_window(k, R) -> np.ndarray:
     """w_R(k) = 2 J₁(kR)/(kR), with w_R(0) = 1."""
     x = np.asarray(k, dtype=np.float64) * R
     out = np.ones_like(x)
