@@ -9,7 +9,7 @@ and times the same steps three ways on one core: jamstress with its default acti
 (exact), jamstress with ``active_window=0`` (every pair every step, the same bits), and LAMMPS
 gran/hertz/history. Prints particle-steps/s and the ratios. Not a test.
 
-    LD_LIBRARY_PATH=.venv/lib .venv/bin/python benchmarks/bench_gas.py [--n 2000] [--steps 20000]
+    .venv/bin/python benchmarks/bench_gas.py [--n 2000] [--steps 20000]
 """
 
 import argparse

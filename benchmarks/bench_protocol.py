@@ -18,7 +18,7 @@ relaxation on the first step with max|F|, max|τ| below the tolerance; every run
 jamstress from LAMMPS' positions and velocities (only normal forces enter the virial: no
 tangential history needed); that time is reported apart from LAMMPS' own.
 
-    LD_LIBRARY_PATH=.venv/lib .venv/bin/python benchmarks/bench_protocol.py [--n 500] [--force-tol 1e-6]
+    .venv/bin/python benchmarks/bench_protocol.py [--n 500] [--force-tol 1e-6]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Drive LAMMPS ``pair_style gran/hertz/history`` from Python, step by step.
 
-Test and benchmark helper only: jamstress itself never imports LAMMPS.  We use
+Test and benchmark helper (the product's LAMMPS backend is ``jamstress.lammps_backend``).  We use
 nothing but LAMMPS' public Python module (``pip install lammps mpich``); no
 LAMMPS source is copied here.
 
@@ -39,16 +39,15 @@ LAMMPS facts this module relies on (checked against LAMMPS 2025.7.22, see
 * The wheel's ``liblammps.so`` links ``libmpi.so.12`` from the ``mpich`` wheel,
   which lives in ``<venv>/lib`` and is not on the loader path unless
   ``LD_LIBRARY_PATH`` says so; ``import lammps`` succeeds but creating an
-  instance fails.  :func:`open_lammps` preloads that library with
-  ``RTLD_GLOBAL`` first, so no ``LD_LIBRARY_PATH`` is needed.
+  instance fails.  :func:`open_lammps` (``jamstress.lammps_backend.library``)
+  preloads that library with ``RTLD_GLOBAL`` first, so no ``LD_LIBRARY_PATH``
+  is needed.
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
 import os
-import sys
 import tempfile
 from pathlib import Path
 
@@ -62,99 +61,11 @@ __all__ = [
     "run_lammps",
 ]
 
-QUIET_ARGS = ["-log", "none", "-screen", "none", "-nocite"]
+from jamstress.lammps_backend.library import QUIET_ARGS, LammpsUnavailable, lammps_available, open_lammps  # noqa: E402
 
 
-class LammpsUnavailable(ImportError):
-    """LAMMPS' Python module cannot be imported or cannot load its library."""
-
-
-# ----------------------------------------------------------------------------
-# loading
-# ----------------------------------------------------------------------------
-
-_LIBMPI = "libmpi.so.12"
-_preload_done = False
-_available: bool | None = None
-
-
-def _libmpi_candidates() -> list[Path]:
-    cands = [Path(sys.prefix) / "lib" / _LIBMPI]
-    try:  # where pip put the mpich wheel's files (same idea as lammps.executable)
-        from importlib import metadata
-
-        for f in metadata.files("mpich") or []:
-            if str(f).endswith(_LIBMPI):
-                cands.append(Path(f.locate()).resolve())
-    except Exception:  # mpich not installed as a wheel: fine
-        pass
-    return cands
-
-
-def _preload_libmpi() -> None:
-    """Make ``libmpi.so.12`` resolvable for ``liblammps.so``.
-
-    If the system loader already finds it (LD_LIBRARY_PATH set, or a system
-    MPICH), nothing is done.  Otherwise the copy shipped by the ``mpich``
-    wheel is loaded with RTLD_GLOBAL, which satisfies liblammps' dependency.
-    """
-    global _preload_done
-    if _preload_done:
-        return
-    try:
-        ctypes.CDLL(_LIBMPI, mode=ctypes.RTLD_GLOBAL)
-    except OSError:
-        for cand in _libmpi_candidates():
-            if cand.is_file():
-                try:
-                    ctypes.CDLL(str(cand), mode=ctypes.RTLD_GLOBAL)
-                    break
-                except OSError:
-                    continue
-    _preload_done = True
-
-
-def _import_lammps():
-    try:
-        import lammps  # noqa: F401
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise LammpsUnavailable(
-            "the LAMMPS Python module is not installed (pip install lammps mpich)"
-        ) from exc
-    _preload_libmpi()
-    return lammps
-
-
-def open_lammps(cmdargs: list[str] | None = None):
-    """Return a new ``lammps.lammps`` instance (quiet by default).
-
-    Raises :class:`LammpsUnavailable` (an ImportError) if the module or its
-    shared library cannot be loaded.
-    """
-    lammps = _import_lammps()
-    try:
-        return lammps.lammps(cmdargs=list(QUIET_ARGS if cmdargs is None else cmdargs))
-    except OSError as exc:
-        raise LammpsUnavailable(
-            f"LAMMPS Python module found but its library failed to load: {exc}. "
-            "Set LD_LIBRARY_PATH=<venv>/lib (libmpi.so.12 from the mpich wheel)."
-        ) from exc
-
-
-def lammps_available() -> bool:
-    """True if a LAMMPS instance with GRANULAR can be created here."""
-    global _available
-    if _available is None:
-        try:
-            lmp = open_lammps()
-        except ImportError:
-            _available = False
-        else:
-            try:
-                _available = lmp.has_style("pair", "gran/hertz/history")
-            finally:
-                lmp.close()
-    return _available
+# loading: jamstress.lammps_backend.library finds libmpi.so.12 of the mpich wheel itself
+# (no LD_LIBRARY_PATH); these names are re-exported for the tests and benchmarks.
 
 
 # ----------------------------------------------------------------------------

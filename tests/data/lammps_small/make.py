@@ -1,6 +1,6 @@
 """Regenerate this directory's small LAMMPS files (needs pip lammps mpich):
 
-    LD_LIBRARY_PATH=.venv/lib .venv/bin/python tests/data/lammps_small/make.py
+    .venv/bin/python tests/data/lammps_small/make.py
 
 40 bidisperse disks (conftest.overlapping_packing, seed 5) with velocities and spins,
 gran/hertz/history 2e5 NULL 40 NULL 0.5 1, dt 5e-5; frames at steps 0 and 50.
