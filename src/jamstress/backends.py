@@ -24,7 +24,9 @@ whatever needs one it lacks:
 - ``unrelaxed_jamming``: ``jamming_requires_relaxed=False`` (capped states count as jammed);
 - ``device_protocol``: the protocol runs on the backend (``module.compress_batch``);
 - ``batching``: many systems in one call; an ensemble then runs every pending sample as one
-  batch in the calling process instead of a pool of CPU workers.
+  batch in the calling process instead of a pool of CPU workers;
+- ``mpi_ranks``: one system on K MPI ranks (``compress(..., ranks=K)``; ``compress_batch`` then also
+  takes ``ranks``, ``checkpoint`` and ``checkpoint_interval``).
 
 Lever arms are listed apart (``Backend.lever_arms``). Another backend joins with ``register``.
 """
@@ -38,7 +40,7 @@ from .errors import fail
 from .model import LEVER_ARMS
 
 CAPABILITIES = ("checkpoints", "viscous_damping", "capped_final_relax", "unrelaxed_jamming", "device_protocol",
-                "batching")
+                "batching", "mpi_ranks")
 
 
 @dataclass(frozen=True)
@@ -109,3 +111,7 @@ register(Backend("numba", None, frozenset({"checkpoints", "viscous_damping", "ca
                  summary="CPU kernels (numba), threaded or serial, bitwise reproducible"))
 register(Backend("cuda", "jamstress.cuda.batch", frozenset({"device_protocol", "batching"}),
                  summary="GPU engine (numba-cuda, FP64): B systems per launch, protocol decisions on the device"))
+register(Backend("lammps", "jamstress.lammps_backend",
+                 frozenset({"checkpoints", "capped_final_relax", "unrelaxed_jamming", "device_protocol", "mpi_ranks"}),
+                 lever_arms=("lammps",),
+                 summary="LAMMPS does the MD on K MPI ranks (pip wheels lammps + mpich), the protocol driven per cycle"))

@@ -111,6 +111,9 @@ def compress(
     checkpoint: Optional[Path] = typer.Option(None, help="checkpoint file [<out>.ckpt.h5]"),
     checkpoint_every: Optional[float] = typer.Option(None, help="seconds between checkpoints [300]"),
     resume: bool = typer.Option(False, help="continue from the checkpoint"),
+    backend: str = typer.Option("numba", help="numba (this process) | lammps (LAMMPS on --ranks MPI ranks)"),
+    ranks: int = typer.Option(1, help="MPI ranks of the lammps backend"),
+    lever_arm: Optional[str] = typer.Option(None, help="seed | lammps | contact [seed]; the lammps backend: lammps"),
     quiet: bool = typer.Option(False, help="no live progress display"),
 ):
     """Prepare a jammed packing: random dilute start, compress/relax cycles to the target pressure."""
@@ -119,7 +122,7 @@ def compress(
     from .protocols import Compressor
 
     overrides = {"packing": {k: v for k, v in dict(n=n, seed=seed, packing_fraction=packing_fraction).items() if v is not None},
-                 "model": {k: v for k, v in dict(mu=mu).items() if v is not None},
+                 "model": {k: v for k, v in dict(mu=mu, lever_arm=lever_arm).items() if v is not None},
                  "compress": {k: v for k, v in dict(protocol=protocol, target_pressure=target_pressure,
                                                     strain_step=strain_step, force_tol=force_tol,
                                                     viscous_damping=viscous_damping).items() if v is not None}}
@@ -137,6 +140,26 @@ def compress(
         except ValidationError as exc:
             raise one_line(exc) from None
     ckpt = checkpoint or Path(cfg.checkpoint or f"{out}.ckpt.h5")
+    if backend not in ("numba", "lammps"):
+        raise JamstressError(f"backend = {backend!r}: expected numba or lammps")
+    if backend == "lammps":
+        from .lammps_backend import compress_lammps, world_rank
+
+        if resume and not ckpt.exists():
+            raise JamstressError(f"{ckpt}: no checkpoint to resume from")
+        start = None if resume else Packing.random(n=cfg.packing.n, packing_fraction=cfg.packing.packing_fraction,
+                                                   seed=cfg.packing.seed, radii=cfg.packing.radii,
+                                                   fractions=cfg.packing.fractions)
+        with CompressProgress(quiet or world_rank() != 0) as progress:
+            result = compress_lammps(start, None if resume else cfg.model.build(), None if resume else cfg.compress,
+                                     ranks=ranks, checkpoint=ckpt, checkpoint_interval=cfg.checkpoint_interval,
+                                     progress=progress, resume=ckpt if resume else None)
+        if world_rank() != 0:
+            return
+        result.save(out)
+        ckpt.unlink(missing_ok=True)
+        _summary_line(out, result.summary)
+        return
     with CompressProgress(quiet) as progress:
         if resume:
             if not ckpt.exists():
@@ -150,7 +173,10 @@ def compress(
         result = runner.run()
     result.save(out)
     ckpt.unlink(missing_ok=True)
-    s = result.summary
+    _summary_line(out, result.summary)
+
+
+def _summary_line(out: Path, s: dict) -> None:
     jam = s["jamming"].get("packing_fraction")
     typer.echo(f"{out}: {s['protocol']} φ = {s['packing_fraction']:.4f} P = {s['pressure']:.4g} Z = {s['z']:.3f} "
                f"(non-rattlers {s['z_mechanical']:.3f}) φ_J = {jam if jam is None else round(jam, 4)} "

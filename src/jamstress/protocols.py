@@ -407,7 +407,7 @@ class Compressor:
 
 def compress(packing: Packing, model: HertzMindlin, protocol: str = "frictional", *,
              checkpoint=None, checkpoint_interval: float = 300.0, progress=None, backend: str = "numba",
-             **settings) -> CompressionResult:
+             ranks: int = 1, **settings) -> CompressionResult:
     """Compress ``packing`` quasi-statically with ``protocol`` until the target pressure (module docstring).
 
     Keyword settings are those of ``CompressSettings`` (target_pressure=72, strain_step=2e-5,
@@ -416,6 +416,8 @@ def compress(packing: Packing, model: HertzMindlin, protocol: str = "frictional"
     whole protocol itself ("cuda": on the GPU, ``jamstress.cuda.compress_batch``; ``progress`` gets
     each log row), any other runs ``Compressor`` on its ``Simulation``. Settings a backend cannot
     honour (checkpoints on "cuda") are refused in one line.
+    ``ranks``: MPI ranks of a backend with the capability "mpi_ranks" ("lammps": LAMMPS does the MD,
+    ``jamstress.lammps_backend``).
     """
     if not isinstance(packing, Packing):
         raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
@@ -426,8 +428,12 @@ def compress(packing: Packing, model: HertzMindlin, protocol: str = "frictional"
     if checkpoint is not None:
         b.require("checkpoints", "checkpoint", str(checkpoint))
     check_settings_on(backend, s)
+    if ranks != 1:
+        b.require("mpi_ranks", "ranks", ranks)
     if b.supports("device_protocol"):
         report = None if progress is None else (lambda system, row: progress(row))
-        return backends.load(backend).compress_batch([packing], model, [s], progress=report)[0]
+        options = dict(ranks=ranks, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval) \
+            if b.supports("mpi_ranks") else {}
+        return backends.load(backend).compress_batch([packing], model, [s], progress=report, **options)[0]
     return Compressor(packing, model, s, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
                       progress=progress, backend=backend).run()

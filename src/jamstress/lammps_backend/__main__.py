@@ -1,0 +1,41 @@
+"""One MPI rank of the lammps backend: ``python -m jamstress.lammps_backend JOBDIR`` (started by compress_lammps)."""
+
+import json
+import sys
+import warnings
+from pathlib import Path
+
+from ..errors import JamstressError
+from ..h5 import load_packing
+from ..model import HertzMindlin
+from ..protocols import CompressSettings
+from .driver import LammpsCompressor
+
+
+def main(workdir: str) -> int:
+    workdir = Path(workdir)
+    job = json.loads((workdir / "job.json").read_text())
+    progress = (lambda row: print(json.dumps(row), flush=True)) if job["progress"] else None
+    try:
+        if job["resume"] is not None:
+            runner = LammpsCompressor.resume(job["resume"], workdir=workdir,
+                                             checkpoint_interval=job["checkpoint_interval"], progress=progress)
+        else:
+            runner = LammpsCompressor(load_packing(workdir / "start.h5"), HertzMindlin.from_dict(job["model"]),
+                                      CompressSettings(**job["settings"]), workdir=workdir,
+                                      checkpoint=job["checkpoint"], checkpoint_interval=job["checkpoint_interval"],
+                                      progress=progress)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # the launching process warns from the summary
+            result = runner.run()
+        if runner.rank == 0:
+            result.save(workdir / "result.h5")
+        runner.close()
+    except JamstressError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1]))

@@ -1,0 +1,166 @@
+"""The lammps backend (jamstress.lammps_backend): the numba backend's cycle with LAMMPS doing the MD on K ranks."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jamstress as js
+import naive
+from jamstress.lammps_backend.library import lammps_available
+
+pytestmark = pytest.mark.lammps
+if not lammps_available():
+    pytest.skip("LAMMPS (pip install lammps mpich) is not available", allow_module_level=True)
+
+MODEL = js.HertzMindlin(lever_arm="lammps")
+SMALL = dict(strain_step=5e-3, target_pressure=72.0, max_relax_steps=2000, final_relax_steps=1_000_000)  # ~1.4e5 steps
+# finite-rate settings for the whole protocols (validation): relaxations capped, the final state relaxed to 1e-7
+FINITE_RATE = dict(strain_step=5e-3, target_pressure=72.0, max_relax_steps=2000, final_relax_steps=3_000_000)
+
+
+def _dense_start(n=120, phi=0.84, seed=7):
+    """Disks squeezed to ``phi`` (many contacts), at rest, zero springs."""
+    p = js.Packing.random(n=n, packing_fraction=0.5, seed=seed)
+    f = np.sqrt(0.5 / phi)
+    return js.Packing(box=(p.box[0] * f, p.box[1] * f), positions=p.positions * f, radii=p.radii)
+
+
+def _assert_relaxed_by_the_naive_reference(result, path, tol=1e-7):
+    """Every force and torque recomputed from the saved file (positions, velocities, springs) below tol."""
+    p = js.Packing.load(path)
+    springs = {(int(i), int(j)): s for i, j, s in zip(p.contacts.i, p.contacts.j, p.contacts.spring)}
+    f, t, _ = naive.all_forces(p.positions, p.velocities, p.omegas, p.radii, p.masses, p.box, springs,
+                               result.model, result.settings.dt, update=False)
+    assert np.hypot(f[:, 0], f[:, 1]).max() < tol and np.abs(t).max() < tol
+    pressure = sum(np.dot(fc, naive.min_image(p.positions[i] - p.positions[j], p.box))
+                   for i, j, fc in zip(p.contacts.i, p.contacts.j, p.contacts.force)) / (2 * p.area)
+    return pressure
+
+
+def test_a_lever_arm_lammps_does_not_have_is_a_one_line_error():
+    with pytest.raises(js.JamstressError, match=r"^lever_arm = 'seed': .*lammps") as err:
+        js.compress(_dense_start(n=20), js.HertzMindlin(), backend="lammps")
+    assert "\n" not in str(err.value)
+
+
+def test_first_20_cycles_give_the_numba_positions(tmp_path):
+    """Same start (contacts from the first step), lever arm "lammps": 20 cycles, every relaxation the same
+    number of steps, positions within 1e-9 of the box length, the same per-cycle pressures to 1e-9."""
+    from jamstress.lammps_backend.driver import LammpsCompressor
+
+    start = _dense_start()
+    settings = js.CompressSettings(strain_step=2e-4, max_relax_steps=400, target_pressure=1e4)
+    lmp = LammpsCompressor(start, MODEL, settings, workdir=tmp_path)
+    numba = js.Compressor(start.replace(masses=lmp.masses, inertia=None), MODEL, settings)
+    assert lmp.run(stop_after_cycles=20) is None and numba.run(stop_after_cycles=20) is None
+    got = lmp._snapshot()
+    lmp.close()
+    assert np.array_equal(lmp.log["md_steps"], numba.log["md_steps"])
+    assert np.array_equal(lmp.log["z"], numba.log["z"]) and max(numba.log["z"]) > 3  # contacts all along
+    err = np.abs(naive.min_image(got["x"] - numba.sim.positions, numba.sim.box)).max() / numba.sim.box.max()
+    assert err <= 1e-9, err
+    np.testing.assert_allclose(got["box"], numba.sim.box, rtol=1e-14)
+    np.testing.assert_allclose(lmp.log["pressure"], numba.log["pressure"], rtol=1e-9)
+    np.testing.assert_allclose(lmp.log["kinetic_energy"], numba.log["kinetic_energy"], rtol=1e-6)
+    assert sum(lmp.log["sliding_fraction"]) > 0  # the Coulomb cap was active in LAMMPS
+
+
+def test_a_small_protocol_ends_relaxed_on_target(tmp_path):
+    res = js.compress(js.Packing.random(n=32, packing_fraction=0.6, seed=2), MODEL, "frictional",
+                      backend="lammps", **SMALL)
+    s = res.summary
+    assert s["ranks"] == 1 and s["relaxed"] and abs(s["pressure"] - 72.0) <= 0.01 * 72.0
+    path = res.save(tmp_path / "p.h5")
+    pressure = _assert_relaxed_by_the_naive_reference(res, path)
+    assert abs(pressure - s["pressure"]) <= 1e-6 * s["pressure"]  # from LAMMPS' last step vs after its setup
+    assert np.array_equal(js.read_compression_log(path)["pressure"], res.log["pressure"])
+
+
+RUN = """
+import sys, warnings, numpy as np, jamstress as js
+warnings.simplefilter("ignore", RuntimeWarning)
+from jamstress.lammps_backend import compress_lammps
+start = js.Packing.random(n=64, packing_fraction=0.55, seed=4)
+settings = js.CompressSettings(strain_step=5e-3, target_pressure=20.0, max_relax_steps=200, final_relax_steps=200,
+                               settle=False)  # frictional, 39 cycles, ~7000 MD steps (final state not relaxed)
+out, ckpt, resume = sys.argv[1], sys.argv[2], sys.argv[3] == "resume"
+res = compress_lammps(None if resume else start, None if resume else js.HertzMindlin(lever_arm="lammps"),
+                      None if resume else settings, ranks=int(sys.argv[4]), checkpoint=ckpt, checkpoint_interval=0.0,
+                      resume=ckpt if resume else None)
+np.savez(out, **{name: res.log[name] for name in ("pressure", "md_steps", "packing_fraction")},
+         phi=res.summary["packing_fraction"], final_pressure=res.summary["pressure"])
+"""
+
+
+@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.validation)])
+def test_kill_9_then_resume_continues_the_uninterrupted_run(tmp_path, ranks):
+    """1 and 2 ranks (2: validation, slow on 2 shared cores); a checkpoint after every cycle; the whole
+    process group is killed with SIGKILL once a checkpoint past cycle 20 exists (contacts, sliding), then
+    resumed in a new process. The log up to the checkpoint is the uninterrupted run's, bit for bit (writing
+    checkpoints does not change the trajectory); after it the trajectories part (LAMMPS' restart path, see
+    driver.py), so the final state agrees within one strain step: φ within 2·strain_step·φ, P at the target."""
+    script = tmp_path / "run.py"
+    script.write_text(RUN)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(js.__file__).parents[1]),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    def run(*args):
+        return [sys.executable, str(script), *map(str, args), str(ranks)]
+
+    subprocess.run(run(tmp_path / "whole.npz", tmp_path / "whole.ckpt.h5", "new"), env=env, check=True)
+    ckpt = tmp_path / "part.ckpt.h5"
+    proc = subprocess.Popen(run(tmp_path / "unused.npz", ckpt, "new"), env=env, start_new_session=True)
+    deadline = time.time() + 600
+    while time.time() < deadline and proc.poll() is None:
+        if ckpt.exists():
+            try:
+                with js.h5.open_jamstress(ckpt) as f:
+                    cycle = json.loads(f["protocol"].attrs["state"])["cycle"]
+            except js.JamstressError:
+                cycle = 0  # being renamed into place
+            if cycle >= 20:
+                killed_at = cycle
+                break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    subprocess.run(run(tmp_path / "resumed.npz", ckpt, "resume"), env=env, check=True)
+    whole, resumed = np.load(tmp_path / "whole.npz"), np.load(tmp_path / "resumed.npz")
+    for name in ("pressure", "md_steps", "packing_fraction"):
+        assert np.array_equal(whole[name][:killed_at], resumed[name][:killed_at]), name
+    assert abs(resumed["phi"] - whole["phi"]) <= 2 * 5e-3 * whole["phi"]
+    assert resumed["final_pressure"] >= 20.0 and whole["final_pressure"] >= 20.0
+    print("killed after cycle", killed_at, "final φ", float(whole["phi"]), float(resumed["phi"]))
+
+
+# ---------------------------------------------------------------- whole protocols vs the numba backend (long)
+@pytest.fixture(scope="module")
+def numba_results():
+    return {}
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("protocol", ["frictional", "frictionless-until-jamming"])
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_whole_protocol_ends_relaxed_at_72_and_near_the_numba_packing_fraction(tmp_path, protocol, ranks,
+                                                                               numba_results):
+    start = js.Packing.random(n=150, packing_fraction=0.6, seed=11)
+    if protocol not in numba_results:
+        numba_results[protocol] = js.compress(start, MODEL, protocol, **FINITE_RATE).summary
+    ref = numba_results[protocol]
+    res = js.compress(start, MODEL, protocol, backend="lammps", ranks=ranks, **FINITE_RATE)
+    s = res.summary
+    print(protocol, ranks, {k: s[k] for k in ("packing_fraction", "pressure", "cycles", "md_steps", "max_force")},
+          "numba", {k: ref[k] for k in ("packing_fraction", "pressure", "cycles", "md_steps", "max_force")})
+    assert s["relaxed"] and s["on_target"] and ref["relaxed"]
+    assert abs(s["pressure"] - 72.0) <= 0.01 * 72.0
+    _assert_relaxed_by_the_naive_reference(res, res.save(tmp_path / "p.h5"))
+    assert abs(s["packing_fraction"] - ref["packing_fraction"]) < 5e-3
+    assert s["jamming"]["cycle"] > 0
