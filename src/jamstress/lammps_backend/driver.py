@@ -52,6 +52,11 @@ from .library import open_lammps
 CHECKPOINT_KIND = "lammps_checkpoint"
 
 
+# defined after the pair style: LAMMPS wants the history fix of a pair style before fix deform
+FIXES_AFTER_PAIR = ("fix deform all deform 1 x variable v_dlx v_zero y variable v_dly v_zero remap x",
+                    "fix halt all halt 1 v_relaxed > 0.5 error continue")
+
+
 def check_inputs(packing: Packing, model: HertzMindlin, settings: CompressSettings) -> None:
     """One-line errors for what the LAMMPS backend cannot run."""
     if model.lever_arm != "lammps":
@@ -133,11 +138,9 @@ class LammpsCompressor:
             f"neighbor {_r(self.skin)} bin", "neigh_modify delay 0 every 1 check yes", f"timestep {_r(self.settings.dt)}",
             "fix nve all nve/sphere disc", "fix 2d all enforce2d",
             "variable dlx internal 0.0", "variable dly internal 0.0", "variable zero equal 0.0",
-            "fix deform all deform 1 x variable v_dlx v_zero y variable v_dly v_zero remap x",
             "variable f2 atom fx*fx+fy*fy", "compute tq all property/atom tqz", "variable t1 atom abs(c_tq)",
             "compute fmax all reduce max v_f2 v_t1",
-            f"variable relaxed equal (c_fmax[1]<{_r(tol * tol)})&&(c_fmax[2]<{_r(tol)})",
-            "fix halt all halt 1 v_relaxed > 0.5 error continue",
+            f"variable relaxed equal (c_fmax[1]<{_r(tol * tol)})&&(c_fmax[2]<{_r(tol)})", *FIXES_AFTER_PAIR,
             "compute pl all pair/local dist force p1 p2 p4", "compute pp all property/local patom1 patom2",
             "variable jsa atom d_jsa", "variable jsb atom d_jsb", "compute jsred all reduce sum v_jsa v_jsb",
             "thermo 0"])
@@ -202,9 +205,9 @@ class LammpsCompressor:
     def _switch_friction(self) -> None:
         """μ restored with every spring zero: a new pair style has a new, empty history."""
         self.mu = self.model.mu
-        self.lmp.command("pair_style none")
+        self.lmp.commands_list(["pair_style none", "unfix deform", "unfix halt"])
         self._pair()
-        self.lmp.command("run 0 post no")
+        self.lmp.commands_list([*FIXES_AFTER_PAIR, "run 0 post no"])
         self._after_init()
 
     # ------------------------------------------------------------------ checkpoints
