@@ -164,3 +164,16 @@ def test_whole_protocol_ends_relaxed_at_72_and_near_the_numba_packing_fraction(t
     _assert_relaxed_by_the_naive_reference(res, res.save(tmp_path / "p.h5"))
     assert abs(s["packing_fraction"] - ref["packing_fraction"]) < 5e-3
     assert s["jamming"]["cycle"] > 0
+
+
+def test_cli_lammps_backend_with_another_lever_arm_is_one_line_and_status_2(tmp_path):
+    from typer.testing import CliRunner
+
+    from jamstress.cli import app
+
+    res = CliRunner().invoke(app, ["compress", "--n", "20", "--backend", "lammps", "--ranks", "2", "--quiet",
+                                   "--out", str(tmp_path / "p.h5")])
+    assert res.exit_code == 2
+    lines = [x for x in res.output.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: lever_arm = 'seed'")
+    assert not (tmp_path / "p.h5").exists()
