@@ -119,6 +119,7 @@ def compress(
     """Prepare a jammed packing: random dilute start, compress/relax cycles to the target pressure."""
     from . import Packing
     from .config import RunConfig, load_run_config, one_line
+    from .errors import fail
     from .protocols import Compressor
 
     overrides = {"packing": {k: v for k, v in dict(n=n, seed=seed, packing_fraction=packing_fraction).items() if v is not None},
@@ -141,7 +142,7 @@ def compress(
             raise one_line(exc) from None
     ckpt = checkpoint or Path(cfg.checkpoint or f"{out}.ckpt.h5")
     if backend not in ("numba", "lammps"):
-        raise JamstressError(f"backend = {backend!r}: expected numba or lammps")
+        raise fail("backend", backend, "expected numba or lammps")
     if backend == "lammps":
         from .lammps_backend import compress_lammps, world_rank
 
