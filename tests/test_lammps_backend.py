@@ -65,6 +65,7 @@ def test_first_20_cycles_give_the_numba_positions(tmp_path):
     assert np.array_equal(lmp.log["md_steps"], numba.log["md_steps"])
     assert np.array_equal(lmp.log["z"], numba.log["z"]) and max(numba.log["z"]) > 3  # contacts all along
     err = np.abs(naive.min_image(got["x"] - numba.sim.positions, numba.sim.box)).max() / numba.sim.box.max()
+    print("20 cycles: positions", err, "pressure", np.abs(np.array(lmp.log["pressure"]) / numba.log["pressure"] - 1).max())
     assert err <= 1e-9, err
     np.testing.assert_allclose(got["box"], numba.sim.box, rtol=1e-14)
     np.testing.assert_allclose(lmp.log["pressure"], numba.log["pressure"], rtol=1e-9)
