@@ -441,7 +441,7 @@ class LammpsCompressor:
         dump = self._path("pairs.txt")
         self.lmp.command(f"write_dump all local {dump} c_pp[1] c_pp[2] c_pl[3] c_pl[4] "
                          "modify format float %.17g")
-        self._allreduce_sum(0.0, 0.0)  # (collective) rank 0 has written the file
+        self.lmp.gather_atoms("rmass", 1, 1)  # an MPI_Allreduce: rank 0 has written the file when it returns
         pairs = _read_local_dump(dump)
         model = self.model.with_mu(self.mu)
         contacts = self._springs(pairs, s, model)
