@@ -33,7 +33,7 @@ def test_every_refusal_comes_from_the_capability_table_in_one_line(call, field):
 
 
 def test_unknown_backend_and_capability_tables():
-    with pytest.raises(js.JamstressError, match="backend = 'gpu': expected one of numba, cuda"):
+    with pytest.raises(js.JamstressError, match="backend = 'gpu': expected one of numba, cuda, lammps"):
         backends.get("gpu")
     numba_b, cuda_b = backends.get("numba"), backends.get("cuda")
     assert numba_b.module is None and backends.load("numba") is None

@@ -28,6 +28,9 @@ def _results(name: str, backend: str, simulated) -> dict:
     missing = needs - backends.get(backend).capabilities
     if missing:
         pytest.skip(f"the {backend} backend lacks {', '.join(sorted(missing))}")
+    if backend == "lammps":
+        pytest.skip("the suite's scenarios use lever arm 'seed'; the lammps backend (lever arm 'lammps' only) is "
+                    "checked against numba in tests/test_lammps_backend.py")
     if backend == "cuda":
         return simulated[f"suite_{name}"]
     if backend != "numba":

@@ -112,6 +112,7 @@ register(Backend("numba", None, frozenset({"checkpoints", "viscous_damping", "ca
 register(Backend("cuda", "jamstress.cuda.batch", frozenset({"device_protocol", "batching"}),
                  summary="GPU engine (numba-cuda, FP64): B systems per launch, protocol decisions on the device"))
 register(Backend("lammps", "jamstress.lammps_backend",
-                 frozenset({"checkpoints", "capped_final_relax", "unrelaxed_jamming", "device_protocol", "mpi_ranks"}),
+                 frozenset({"capped_final_relax", "unrelaxed_jamming", "device_protocol", "mpi_ranks"}),
                  lever_arms=("lammps",),
-                 summary="LAMMPS does the MD on K MPI ranks (pip wheels lammps + mpich), the protocol driven per cycle"))
+                 summary="LAMMPS does the MD on K MPI ranks (pip wheels lammps + mpich), the protocol driven per cycle; "
+                 "its restart-file checkpoints (jamstress.lammps_backend.compress_lammps, the CLI) do not resume bitwise"))

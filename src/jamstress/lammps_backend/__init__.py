@@ -58,8 +58,9 @@ def compress_batch(packings, model, settings_list, *, progress=None, ranks: int 
     """``jamstress.backends``' entry point: one packing (a list of one), on ``ranks`` MPI ranks."""
     if len(packings) != 1 or len(settings_list) != 1:
         raise fail("packings", len(packings), "the lammps backend runs one packing per call (on K ranks)")
+    report = None if progress is None else (lambda row: progress(0, row))  # (system, row) as cuda's
     return [compress_lammps(packings[0], model, settings_list[0], ranks=ranks, checkpoint=checkpoint,
-                            checkpoint_interval=checkpoint_interval, progress=progress)]
+                            checkpoint_interval=checkpoint_interval, progress=report)]
 
 
 def compress_lammps(packing, model, settings, *, ranks: int = 1, checkpoint=None, checkpoint_interval: float = 300.0,
