@@ -1,0 +1,30 @@
+"""Packings relaxed at P = 72 for the photoelastic round trips (quick-preset protocol settings).
+
+    python benchmarks/photo_packings.py N SEED OUT.h5
+
+Frictional protocol, HertzMindlin defaults, start at φ = 0.5 and the quick preset's compress
+settings (src/jamstress/reproduce.py): strain step 3e-4, |F|, |τ| < 1e-6, relaxations capped at
+20000 steps, the final state relaxed up to 2e6 steps. tests/data/photo_packing_n64.h5 is
+``python benchmarks/photo_packings.py 64 3 tests/data/photo_packing_n64.h5``.
+"""
+
+import sys
+import time
+
+import jamstress
+from jamstress.reproduce import PRESETS
+
+
+def main(n: int, seed: int, out: str) -> None:
+    start = jamstress.Packing.random(n, 0.5, seed)
+    settings = dict(PRESETS["quick"]["compress"])
+    t0 = time.perf_counter()
+    result = jamstress.compress(start, jamstress.HertzMindlin(), "frictional", **settings)
+    result.save(out)
+    s = result.summary
+    print(f"N = {n} seed {seed}: P = {s.get('pressure')}, phi = {result.packing.packing_fraction:.4f}, "
+          f"{len(result.packing.contacts)} contacts, relaxed {s.get('relaxed')}, {time.perf_counter() - t0:.0f} s -> {out}")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3])

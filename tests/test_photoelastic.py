@@ -1,0 +1,132 @@
+"""Photoelastic forward model, G², inversion and detection (jamstress.photoelastic)."""
+
+import numpy as np
+import pytest
+
+from jamstress import Contacts, JamstressError, Packing, WallContacts
+from jamstress import photoelastic as pe
+
+
+def brazilian_delta_sigma(x, y, radius, load):
+    """Δσ of a disk under diametral compression ``load`` along the y axis (loads at (0, ±R)),
+    Timoshenko & Goodier (Theory of Elasticity, §41) / Frocht: the closed-form σx, σy, τxy."""
+    d = 2.0 * radius
+    r1 = x * x + (radius - y) ** 2
+    r2 = x * x + (radius + y) ** 2
+    k = 2.0 * load / np.pi
+    sx = -k * ((radius - y) * x * x / r1**2 + (radius + y) * x * x / r2**2 - 1.0 / d)
+    sy = -k * ((radius - y) ** 3 / r1**2 + (radius + y) ** 3 / r2**2 - 1.0 / d)
+    txy = k * ((radius - y) ** 2 * x / r1**2 - (radius + y) ** 2 * x / r2**2)
+    return np.sqrt((sx - sy) ** 2 + 4.0 * txy**2), np.sqrt(r1), np.sqrt(r2)
+
+
+def diametral_disk(radius=0.49, load=3.7, angle=0.61, centre=(1.3, 1.1), box=(2.6, 2.3)):
+    """One disk in a walled frame, compressed by ``load`` along the diameter at ``angle``."""
+    n = np.array([np.cos(angle), np.sin(angle)])
+    c = np.array(centre)
+    walls = WallContacts(i=[0, 0], point=[c + radius * n, c - radius * n], force=[-load * n, load * n])
+    return Packing(box=box, positions=[c], radii=[radius], periodic=False, wall_contacts=walls)
+
+
+def test_brazilian_disk_closed_form():
+    radius, load, angle, ppu = 0.49, 3.7, 0.61, 200.0
+    packing = diametral_disk(radius, load, angle)
+    ds = pe.stress_difference(packing, ppu)
+    rows, cols = np.indices(ds.shape)
+    x = (cols + 0.5) / ppu - 1.3
+    y = (rows + 0.5) / ppu - 1.1
+    # rotate into the frame whose y axis is the loaded diameter
+    u = np.cos(angle) * x + np.sin(angle) * y
+    v = -np.sin(angle) * x + np.cos(angle) * y
+    inside = x * x + y * y < radius**2
+    exact, r1, r2 = brazilian_delta_sigma(-v, u, radius, load)
+    away = inside & (np.minimum(r1, r2) > 0.05 * radius)
+    assert away.sum() > 20000
+    rel = np.abs(ds[away] - exact[away]) / exact[away]
+    assert rel.max() <= 1e-12
+    assert np.all(ds[~inside] == 0.0)
+    # the centre: Δσ = 8P/(πd), the classic calibration value
+    assert brazilian_delta_sigma(np.array(0.0), np.array(0.0), radius, load)[0] == pytest.approx(8 * load / (np.pi * 2 * radius), rel=1e-14)
+
+
+def test_dark_field_intensity_and_bright_field_complement():
+    packing = diametral_disk()
+    ppu, f_sigma = 60.0, 2.0
+    ds = pe.stress_difference(packing, ppu)
+    dark = pe.render(packing, ppu, f_sigma)
+    bright = pe.render(packing, ppu, f_sigma, bright_field=True)
+    inside = pe.pixel_owners(packing, ppu) >= 0
+    np.testing.assert_allclose(dark[inside], np.sin(np.pi * ds[inside] / f_sigma) ** 2, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(dark + bright, 1.0, rtol=0, atol=1e-15)
+    assert np.all(dark[~inside] == 0) and np.all(bright[~inside] == 1)
+
+
+def test_pixel_convention_rows_along_plus_y():
+    # a disk centred on pixel (r, c) = (5, 20) of a 40 x 60 image at ppu 10
+    ppu = 10.0
+    packing = Packing(box=(6.0, 4.0), positions=[[2.05, 0.55]], radii=[0.32], periodic=False)
+    owner = pe.pixel_owners(packing, ppu)
+    assert owner.shape == (40, 60)
+    rows, cols = np.nonzero(owner == 0)
+    assert rows.mean() == pytest.approx(5.0) and cols.mean() == pytest.approx(20.0)
+    # pixel centres within 3.2 px of the disk's: 37 of them, rows 2..8 (low rows = low y)
+    assert rows.size == 37 and rows.min() == 2 and rows.max() == 8 and cols.min() == 17
+
+
+def periodic_pair(shift=(0.0, 0.0)):
+    """Two touching disks straddling the corner of a periodic box, pushed together."""
+    box = np.array([3.0, 2.5])
+    x0 = np.array([0.1, 0.2]) + shift
+    n = np.array([np.cos(2.5), np.sin(2.5)])
+    x1 = x0 + (0.35 + 0.49 - 0.01) * n
+    contacts = Contacts(i=[0], j=[1], force=[-1.5 * n + 0.3 * np.array([-n[1], n[0]])])
+    return Packing(box=tuple(box), positions=[x0, x1], radii=[0.35, 0.49], contacts=contacts)
+
+
+def test_periodic_wrap_is_a_pixel_roll():
+    ppu = 40.0  # Lx·ppu = 120, Ly·ppu = 100: the wrap is exact
+    base = pe.render(periodic_pair(), ppu, 1.0, psf_sigma=1.3)
+    moved = pe.render(periodic_pair((7 / ppu, 11 / ppu)), ppu, 1.0, psf_sigma=1.3)
+    np.testing.assert_allclose(moved, np.roll(base, (11, 7), axis=(0, 1)), rtol=0, atol=1e-9)
+    # the disk across the corner shows on all four sides
+    owner = pe.pixel_owners(periodic_pair(), ppu)
+    assert (owner[0] >= 0).any() and (owner[-1] >= 0).any() and (owner[:, 0] >= 0).any() and (owner[:, -1] >= 0).any()
+
+
+def test_inexact_wrap_is_announced():
+    with pytest.warns(UserWarning, match="not an integer"):
+        pe.render(periodic_pair(), 40.3, 1.0)
+
+
+def test_psf_preserves_light_and_noise_is_seeded_and_clipped():
+    packing = periodic_pair()
+    sharp = pe.render(packing, 40.0, 1.0)
+    blurred = pe.render(packing, 40.0, 1.0, psf_sigma=2.0)
+    assert blurred.sum() == pytest.approx(sharp.sum(), rel=1e-12)  # periodic blur conserves the total
+    assert np.abs(blurred - sharp).max() > 0.05
+    a = pe.render(packing, 40.0, 1.0, noise=0.02, seed=3)
+    b = pe.render(packing, 40.0, 1.0, noise=0.02, seed=3)
+    c = pe.render(packing, 40.0, 1.0, noise=0.02, seed=4)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert a.min() >= 0 and a.max() <= 1
+    inside = sharp > 0.1
+    assert np.std((a - sharp)[inside & (sharp < 0.9)]) == pytest.approx(0.02, rel=0.1)
+
+
+def test_supersample_converges_to_the_area_average():
+    packing = diametral_disk(load=1.0)
+    coarse = pe.render(packing, 30.0, 1.0, supersample=3)
+    fine = pe.render(packing, 90.0, 1.0)
+    np.testing.assert_allclose(coarse, fine.reshape(coarse.shape[0], 3, coarse.shape[1], 3).mean(axis=(1, 3)),
+                               rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"f_sigma": 0.0}, "f_sigma"), ({"f_sigma": -1.0}, "f_sigma"), ({"pixels_per_unit": 0}, "pixels_per_unit"),
+    ({"psf_sigma": -1.0}, "psf_sigma"), ({"noise": float("nan")}, "noise"), ({"supersample": 0}, "supersample"),
+])
+def test_render_bad_input_is_one_line(kwargs, field):
+    args = {"pixels_per_unit": 40.0, "f_sigma": 1.0, **kwargs}
+    with pytest.raises(JamstressError, match=f"^{field} = ") as err:
+        pe.render(periodic_pair(), **args)
+    assert "\n" not in str(err.value)
