@@ -130,3 +130,97 @@ def test_render_bad_input_is_one_line(kwargs, field):
     with pytest.raises(JamstressError, match=f"^{field} = ") as err:
         pe.render(periodic_pair(), **args)
     assert "\n" not in str(err.value)
+
+
+# --------------------------------------------------------------------------------------- G²
+
+
+def test_gradient_squared_of_a_ramp_is_half_the_squared_gradient():
+    rows, cols = np.indices((7, 9), dtype=float)
+    a, b = 0.03, -0.02
+    g2 = pe.gradient_squared(a * cols + b * rows)
+    # (g_h²/4 + g_v²/4 + g_d1²/8 + g_d2²/8)/4 with g_h = 2a, g_v = 2b, g_d = 2(a ∓ b)
+    np.testing.assert_allclose(g2[1:-1, 1:-1], 0.5 * (a * a + b * b), rtol=1e-12)
+    assert np.all(g2[0] == 0) and np.all(g2[:, -1] == 0)
+
+
+def test_g2_calibration_inverts_itself_and_rises_with_the_load():
+    cal = pe.calibrate_g2(0.49, 60.0, 1.0, max_fringes=1.5, points=12)
+    assert cal.rising == 12 and cal.g2[0] == 0.0
+    assert np.all(np.diff(cal.g2) > 0)
+    load = 0.5 * (cal.forces[4] + cal.forces[5])
+    disk = diametral_disk(load=load, box=(1.2, 1.2), centre=(0.6, 0.6))
+    g2 = pe.disk_g2(pe.render(disk, 60.0, 1.0), disk, 60.0)
+    assert cal.force(g2)[0] == pytest.approx(load, rel=0.02)
+
+
+def test_image_shape_must_match_the_box():
+    disk = diametral_disk()
+    with pytest.raises(JamstressError, match=r"^image = 'array of shape \(10, 10\)': the box"):
+        pe.disk_g2(np.zeros((10, 10)), disk, 60.0)
+
+
+# --------------------------------------------------------------------------------------- inversion
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def centre_fringes(packing, f_sigma=1.0):
+    """Fringe order Δσ/f_σ at every disk's centre from the packing's own forces."""
+    from jamstress.photoelastic import _kernels as K
+
+    loads = pe.rim_loads(packing)
+    return np.array([K.stress_difference_at(0.0, 0.0, loads.offsets, loads.forces, loads.start[i], loads.start[i + 1])
+                     for i in range(packing.n)]) / f_sigma
+
+
+def round_trip_errors(packing, solution):
+    f = packing.contacts.force
+    g = solution.packing.contacts.force
+    mag = np.hypot(f[:, 0], f[:, 1])
+    err = np.hypot(*(g - f).T)
+    return mag, err
+
+
+def test_round_trip_on_a_relaxed_packing():
+    # N = 64 relaxed at P = 72 (benchmarks/photo_packings.py); 60 px per small diameter, densest disk at
+    # 1.5 fringes, a modelled 1 px PSF and 2 % noise; every 2nd pixel fitted to keep the test short
+    packing = Packing.load(DATA / "photo_packing_n64.h5")
+    assert packing.metadata["compression"]["pressure"] == pytest.approx(72, rel=0.01)
+    ppu = round(packing.box[0] * 60 / 0.7) / packing.box[0]
+    f_sigma = centre_fringes(packing).max() / 1.5
+    image = pe.render(packing, ppu, f_sigma, psf_sigma=1.0, noise=0.02, seed=5)
+    blind = packing.replace(contacts=Contacts(i=packing.contacts.i, j=packing.contacts.j))  # forces withheld
+    sol = pe.solve(image, blind, pixels_per_unit=ppu, f_sigma=f_sigma, psf_sigma=1.0, pixel_stride=2)
+    mag, err = round_trip_errors(packing, sol)
+    assert np.mean(err <= 0.05 * (mag + 0.4 * mag.mean())) >= 0.95
+    big = mag > mag.mean()
+    assert np.median(err[big] / mag[big]) <= 0.01
+    # the two sides of a contact agree, and the residual is the noise
+    assert np.median(sol.mismatch) < 0.02
+    fitted = np.isfinite(sol.residual)
+    assert np.median(sol.residual[fitted]) == pytest.approx(0.02, rel=0.15)
+
+
+def test_solve_does_not_depend_on_the_worker_count():
+    packing = Packing.load(DATA / "photo_packing_n64.h5")
+    ppu = round(packing.box[0] * 30 / 0.7) / packing.box[0]
+    f_sigma = centre_fringes(packing).max()
+    image = pe.render(packing, ppu, f_sigma)
+    one = pe.solve(image, packing, pixels_per_unit=ppu, f_sigma=f_sigma, starts=1)
+    two = pe.solve(image, packing, pixels_per_unit=ppu, f_sigma=f_sigma, starts=1, workers=2, chunk=16)
+    assert np.array_equal(one.packing.contacts.force, two.packing.contacts.force)
+
+
+def test_solve_bad_input_is_one_line():
+    packing = Packing.load(DATA / "photo_packing_n64.h5")
+    ppu = 20.0
+    image = np.zeros(pe.image_shape(packing, ppu))
+    for kwargs, pattern in [({"f_sigma": 0.0}, "^f_sigma = 0.0: "), ({"f_sigma": 1.0, "workers": 0}, "^workers = 0: ")]:
+        with pytest.raises(JamstressError, match=pattern):
+            pe.solve(image, packing, pixels_per_unit=ppu, **kwargs)
+    with pytest.raises(JamstressError, match=r"^image = 'array of shape \(5, 7\)'"):
+        pe.solve(np.zeros((5, 7)), packing, pixels_per_unit=ppu, f_sigma=1.0)
+    disk = diametral_disk(centre=(0.3, 1.1))  # radius 0.49 reaches past x = 0
+    with pytest.raises(JamstressError, match=r"^positions\[0\] = .*reaches outside"):
+        pe.solve(np.zeros(pe.image_shape(disk, 50.0)), disk, pixels_per_unit=50.0, f_sigma=1.0)

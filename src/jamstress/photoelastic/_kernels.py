@@ -163,17 +163,17 @@ def gradient_squared(image, out):
 
 
 @numba.njit(cache=True)
-def disk_model(xs, ys, offsets, basis, params, phase, bright):
+def disk_model(xs, ys, offsets, basis, params, phase, bright, want_jac):
     """Intensity and its derivatives at a disk's own pixels for loads F_k = p_2k b_k0 + p_2k+1 b_k1.
 
     xs, ys  : (P,) pixel centres relative to the disk centre
     offsets : (K, 2) rim points;  basis : (K, 2, 2) unit vectors (inward normal, tangent)
     params  : (2K,) normal and tangential components;  phase : π / f_σ
-    Returns I (P,) and dI/dp (P, 2K)."""
+    Returns I (P,) and dI/dp (P, 2K) (P x 0 unless ``want_jac``)."""
     npix = xs.shape[0]
     nk = offsets.shape[0]
     intensity = np.empty(npix)
-    jac = np.empty((npix, 2 * nk))
+    jac = np.empty((npix, 2 * nk if want_jac else 0))
     fx = np.empty(nk)
     fy = np.empty(nk)
     for k in range(nk):
@@ -196,6 +196,8 @@ def disk_model(xs, ys, offsets, basis, params, phase, bright):
             by = q * dx * dy * dy
             a += ax * fx[k] + ay * fy[k]
             b += bx * fx[k] + by * fy[k]
+            if not want_jac:
+                continue
             for m in range(2):
                 ga[2 * k + m] = ax * basis[k, m, 0] + ay * basis[k, m, 1]
                 gb[2 * k + m] = bx * basis[k, m, 0] + by * basis[k, m, 1]
@@ -208,6 +210,8 @@ def disk_model(xs, ys, offsets, basis, params, phase, bright):
         else:
             intensity[p] = s * s
             scale = 2.0 * s * c * phase
+        if not want_jac:
+            continue
         if ds > 0.0:
             for m in range(2 * nk):
                 jac[p, m] = scale * (a * ga[m] + 4.0 * b * gb[m]) / ds
@@ -215,3 +219,72 @@ def disk_model(xs, ys, offsets, basis, params, phase, bright):
             for m in range(2 * nk):
                 jac[p, m] = 0.0
     return intensity, jac
+
+
+@numba.njit(cache=True)
+def _blur_patch_at(src, weights, rows, cols, tmp, out_vals):
+    """Blur of ``src`` (zero outside the patch) evaluated at pixels (rows[m], cols[m]) only.
+
+    ``tmp`` (same shape as src) receives the horizontal pass."""
+    nrow, ncol = src.shape
+    h = weights.shape[0] // 2
+    for r in range(nrow):
+        for c in range(ncol):
+            s = 0.0
+            for k in range(max(-h, -c), min(h, ncol - 1 - c) + 1):
+                s += weights[k + h] * src[r, c + k]
+            tmp[r, c] = s
+    for m in range(rows.shape[0]):
+        r = rows[m]
+        c = cols[m]
+        s = 0.0
+        for k in range(max(-h, -r), min(h, nrow - 1 - r) + 1):
+            s += weights[k + h] * tmp[r + k, c]
+        out_vals[m] = s
+
+
+@numba.njit(cache=True)
+def patch_residual(params, xs, ys, own_rows, own_cols, fit_index, data, offsets, basis, phase, bright,
+                   weights, shape_r, shape_c, background, want_jac):
+    """Pixel residuals (model − data) of one disk at its fit pixels, and optionally their Jacobian.
+
+    Own pixels (the disk's, in patch coordinates own_rows/own_cols, relative centres xs/ys) carry
+    the disk's model intensity; the rest of the patch is ``background``. With a PSF (weights of
+    length > 1) the patch is blurred, then sampled at the fit pixels own[fit_index]."""
+    nfit = fit_index.shape[0]
+    if weights.shape[0] == 1:  # no PSF: the model at the fit pixels only
+        fx = np.empty(nfit)
+        fy = np.empty(nfit)
+        for m in range(nfit):
+            fx[m] = xs[fit_index[m]]
+            fy[m] = ys[fit_index[m]]
+        intensity, jac = disk_model(fx, fy, offsets, basis, params, phase, bright, want_jac)
+        for m in range(nfit):
+            intensity[m] -= data[m]
+        return intensity, jac
+    intensity, jac = disk_model(xs, ys, offsets, basis, params, phase, bright, want_jac)
+    npar = params.shape[0]
+    res = np.empty(nfit)
+    jout = np.empty((nfit, npar if want_jac else 0))
+    rows = np.empty(nfit, np.int64)
+    cols = np.empty(nfit, np.int64)
+    for m in range(nfit):
+        rows[m] = own_rows[fit_index[m]]
+        cols[m] = own_cols[fit_index[m]]
+    src = np.full((shape_r, shape_c), background)
+    tmp = np.empty((shape_r, shape_c))
+    for p in range(xs.shape[0]):
+        src[own_rows[p], own_cols[p]] = intensity[p]
+    vals = np.empty(nfit)
+    _blur_patch_at(src, weights, rows, cols, tmp, vals)
+    for m in range(nfit):
+        res[m] = vals[m] - data[m]
+    if want_jac:
+        for q in range(npar):
+            src[:, :] = 0.0
+            for p in range(xs.shape[0]):
+                src[own_rows[p], own_cols[p]] = jac[p, q]
+            _blur_patch_at(src, weights, rows, cols, tmp, vals)
+            for m in range(nfit):
+                jout[m, q] = vals[m]
+    return res, jout

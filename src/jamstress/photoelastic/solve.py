@@ -1,0 +1,452 @@
+"""Contact forces from a photoelastic image: a least-squares fit of every disk (Majmudar & Behringer 2005).
+
+Per disk i with K rim loads (its contacts and wall contacts; β, the rim point, fixed by the
+packing's geometry), the unknowns are each load's normal (inward, ≥ 0) and tangential
+components, F_k = f_n,k (−n̂_k) + f_t,k t̂_k, t̂_k = ẑ × n̂_k — the same two degrees of freedom
+as PeGS' magnitude and angle α, but linear in the stress and without an angle wrap.
+``scipy.optimize.least_squares`` (trust region reflective, analytic Jacobian) minimises
+
+    Σ_pixels (PSF ∗ I_model − I_image)²  +  w² n_pix [ |Σ_k F_k|² + (Σ_k a_k × F_k / R)² ] / F_1²
+
+over the disk's fit pixels: the pixels it owns at least ``margin_px`` inside its rim (the blurred
+light of neighbours and the aliased fringes at the contacts stay out). F_1 = π R f_σ / 4 is the
+diametral load of one fringe at the centre; ``balance_weight`` w sets the soft force- and
+torque-balance rows. The PSF is modelled: the disk's own model image is blurred with the same
+Gaussian before it is compared. Fringe branches: the cost is scanned over uniform loads from
+0.02 to ``max_fringes`` fringes (and the G² estimate when a calibration is given); the best
+``starts`` scan minima each start a fit; the lowest final cost wins.
+
+The two sides of a contact are reconciled by a weighted mean, F = (w_i F_i←j − w_j F_j←i)/(w_i + w_j)
+with w the inverse mean squared pixel residual of each disk's fit; their disagreement is kept.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..errors import fail
+from ..packing import Contacts, Packing, WallContacts
+from . import _kernels as K
+from .forward import (check_non_negative, check_packing, check_positive, check_ppu, pixel_owners, rim_loads)
+from .gsquared import check_image
+
+FLAG_NOT_CONVERGED = 1      # least_squares stopped without meeting its tolerances
+FLAG_LOST_CONTACT = 2       # a normal force ended at its lower bound 0
+FLAG_UNBALANCED = 4         # |Σ F| > 0.1 Σ |F| after the fit
+FLAG_NO_CONTACTS = 8        # nothing to fit
+FLAG_FEW_PIXELS = 16        # fewer fit pixels than 10 x the unknowns: not fitted
+FLAG_NAMES = {FLAG_NOT_CONVERGED: "not converged", FLAG_LOST_CONTACT: "a contact fitted to zero force",
+              FLAG_UNBALANCED: "force balance off by > 10 %", FLAG_NO_CONTACTS: "no contacts",
+              FLAG_FEW_PIXELS: "too few pixels"}
+
+
+@dataclass
+class DiskProblem:
+    """Everything one disk's fit needs (arrays in the disk's patch of the image)."""
+
+    index: int
+    radius: float
+    offsets: np.ndarray      # (K, 2) rim points relative to the centre
+    basis: np.ndarray        # (K, 2, 2): inward normal, tangent
+    xs: np.ndarray           # (P,) own pixel centres relative to the disk centre
+    ys: np.ndarray
+    own_rows: np.ndarray     # (P,) own pixels in patch coordinates
+    own_cols: np.ndarray
+    fit_index: np.ndarray    # (Q,) own pixels that enter the fit
+    data: np.ndarray         # (Q,) image values at the fit pixels
+    shape: tuple             # patch shape
+    guess: float | None      # G² estimate of the mean normal force, or None
+
+
+@dataclass
+class DiskFit:
+    index: int
+    params: np.ndarray       # (2K,) normal and tangential components
+    forces: np.ndarray       # (K, 2) force on the disk at each load
+    cost: float              # ½ Σ pixel residuals² (balance rows excluded)
+    rms: float               # root mean square pixel residual
+    flags: int
+    evaluations: int
+    pixels: int
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    pixels_per_unit: float
+    f_sigma: float
+    psf_sigma: float = 0.0
+    bright_field: bool = False
+    balance_weight: float = 0.3
+    margin_px: float | None = None
+    max_fringes: float = 6.0
+    starts: int = 2
+    scan_points: int = 16
+    tolerance: float = 1e-6
+    pixel_stride: int = 1
+
+    @property
+    def margin(self) -> float:
+        return 2.0 + 3.0 * self.psf_sigma if self.margin_px is None else self.margin_px
+
+
+@dataclass
+class Solution:
+    """What ``solve`` returns.
+
+    packing        : the input packing with ``contacts.force`` (on i from j) and wall forces filled
+    residual       : (N,) root-mean-square pixel residual of each disk's fit (NaN: not fitted)
+    flags          : (N,) bit flags (``FLAG_*``; ``flag_names`` spells them out)
+    side_forces    : (M, 2, 2) force on i from j as fitted on disk i [:, 0] and on disk j [:, 1]
+    mismatch       : (M,) |F_i←j + F_j←i| / max(|F_i←j|, |F_j←i|)
+    seconds        : wall time of the fits;  evaluations: (N,) model evaluations per disk
+    """
+
+    packing: Packing
+    residual: np.ndarray
+    flags: np.ndarray
+    side_forces: np.ndarray
+    mismatch: np.ndarray
+    seconds: float
+    evaluations: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    def flag_names(self, i: int) -> list:
+        return [name for bit, name in FLAG_NAMES.items() if self.flags[i] & bit]
+
+
+# ---------------------------------------------------------------------------------------------
+# problem set-up
+# ---------------------------------------------------------------------------------------------
+
+
+def _disk_problems(image, packing: Packing, opts: SolveOptions, owners, guesses) -> list:
+    nrow, ncol = image.shape
+    ppu = opts.pixels_per_unit
+    h = int(4.0 * opts.psf_sigma + 0.5) if opts.psf_sigma > 0 else 0
+    loads = rim_loads(packing, np.zeros((len(packing.contacts), 2)), np.zeros((len(packing.wall_contacts), 2)))
+    background = 1.0 if opts.bright_field else 0.0
+    problems = []
+    for i in range(packing.n):
+        k0, k1 = loads.start[i], loads.start[i + 1]
+        off = loads.offsets[k0:k1]
+        radius = float(packing.radii[i])
+        normal = -off / radius
+        tangent = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
+        basis = np.ascontiguousarray(np.stack([normal, tangent], axis=1))
+        cx = packing.positions[i, 0] * ppu - 0.5
+        cy = packing.positions[i, 1] * ppu - 0.5
+        rp = radius * ppu
+        r0, r1 = int(math.ceil(cy - rp)), int(math.floor(cy + rp))
+        c0, c1 = int(math.ceil(cx - rp)), int(math.floor(cx + rp))
+        if not packing.periodic and (r0 < 0 or c0 < 0 or r1 >= nrow or c1 >= ncol):
+            raise fail(f"positions[{i}]", tuple(float(v) for v in packing.positions[i]),
+                       f"disk of radius {radius:g} reaches outside the {nrow} x {ncol} image at {ppu:g} px per unit")
+        r0, r1, c0, c1 = r0 - h, r1 + h, c0 - h, c1 + h
+        rr = np.arange(r0, r1 + 1)
+        cc = np.arange(c0, c1 + 1)
+        if packing.periodic:
+            ri, ci = rr % nrow, cc % ncol
+            patch = image[np.ix_(ri, ci)]
+            own = owners[np.ix_(ri, ci)] == i
+        else:
+            rin = np.clip(rr, 0, nrow - 1)
+            cin = np.clip(cc, 0, ncol - 1)
+            patch = image[np.ix_(rin, cin)]
+            own = owners[np.ix_(rin, cin)] == i
+            outside = ((rr < 0) | (rr >= nrow))[:, None] | ((cc < 0) | (cc >= ncol))[None, :]
+            patch = np.where(outside, background, patch)
+            own &= ~outside
+        orow, ocol = np.nonzero(own)
+        xs = (cc[ocol] + 0.5) / ppu - packing.positions[i, 0]
+        ys = (rr[orow] + 0.5) / ppu - packing.positions[i, 1]
+        fit = np.nonzero((np.hypot(xs, ys) < radius - opts.margin / ppu) & (rr[orow] % opts.pixel_stride == 0)
+                         & (cc[ocol] % opts.pixel_stride == 0))[0]
+        problems.append(DiskProblem(index=i, radius=radius, offsets=np.ascontiguousarray(off), basis=basis,
+                                    xs=xs, ys=ys, own_rows=orow.astype(np.int64), own_cols=ocol.astype(np.int64),
+                                    fit_index=fit.astype(np.int64), data=np.ascontiguousarray(patch[orow[fit], ocol[fit]]),
+                                    shape=patch.shape, guess=None if guesses is None else float(guesses[i])))
+    return problems
+
+
+# ---------------------------------------------------------------------------------------------
+# one disk
+# ---------------------------------------------------------------------------------------------
+
+
+def fit_disk(prob: DiskProblem, opts: SolveOptions) -> DiskFit:
+    """Least-squares forces of one disk (module docstring)."""
+    nk = prob.offsets.shape[0]
+    npar = 2 * nk
+    nfit = prob.fit_index.shape[0]
+    if nk == 0:
+        return DiskFit(prob.index, np.zeros(0), np.zeros((0, 2)), 0.0, float("nan"), FLAG_NO_CONTACTS, 0, nfit)
+    if nfit < 10 * npar:
+        return DiskFit(prob.index, np.zeros(npar), np.zeros((nk, 2)), 0.0, float("nan"), FLAG_FEW_PIXELS, 0, nfit)
+    phase = math.pi / opts.f_sigma
+    weights = K.gaussian_weights(opts.psf_sigma) if opts.psf_sigma > 0 else np.ones(1)
+    background = 1.0 if opts.bright_field else 0.0
+    f_one = math.pi * prob.radius * opts.f_sigma / 4.0
+    wb = opts.balance_weight * math.sqrt(nfit) / f_one
+    # balance rows B p: Σ F_x, Σ F_y, Σ (a × F)/R — linear in p
+    bal = np.zeros((3, npar))
+    for k in range(nk):
+        for m in range(2):
+            bal[0, 2 * k + m] = prob.basis[k, m, 0]
+            bal[1, 2 * k + m] = prob.basis[k, m, 1]
+            a = prob.offsets[k]
+            bal[2, 2 * k + m] = (a[0] * prob.basis[k, m, 1] - a[1] * prob.basis[k, m, 0]) / prob.radius
+    bal *= wb
+    count = [0]
+
+    def evaluate(p, want_jac):
+        count[0] += 1
+        return K.patch_residual(p, prob.xs, prob.ys, prob.own_rows, prob.own_cols, prob.fit_index, prob.data,
+                                prob.offsets, prob.basis, phase, opts.bright_field, weights, prob.shape[0],
+                                prob.shape[1], background, want_jac)
+
+    cache = {}
+
+    def fun(p):
+        res, _ = evaluate(p, False)
+        return np.concatenate([res, bal @ p])
+
+    def jac(p):
+        if "p" not in cache or not np.array_equal(cache["p"], p):
+            cache["p"], cache["jac"] = p.copy(), evaluate(p, True)[1]
+        return np.vstack([cache["jac"], bal])
+
+    best = None
+    lower = np.full(npar, -np.inf)
+    lower[0::2] = 0.0
+    for x0 in _starts(prob, opts, phase, bal, f_one):
+        # Levenberg–Marquardt (MINPACK) first: a few QR steps; the trust-region reflective method
+        # with the bound f_n >= 0 only when LM ends on a pulling contact
+        out = least_squares(fun, x0, jac=jac, method="lm", x_scale=np.full(npar, f_one), xtol=opts.tolerance, ftol=opts.tolerance,
+                            gtol=opts.tolerance, max_nfev=50 * (npar + 1))
+        if np.any(out.x[0::2] < 0):
+            x1 = out.x.copy()
+            x1[0::2] = np.maximum(x1[0::2], 1e-6 * f_one)
+            out = least_squares(fun, x1, jac=jac, bounds=(lower, np.full(npar, np.inf)), method="trf",
+                                x_scale=np.full(npar, f_one), xtol=opts.tolerance, ftol=opts.tolerance,
+                                gtol=opts.tolerance, max_nfev=100)
+        if best is None or out.cost < best.cost:
+            best = out
+    p = best.x
+    res, _ = evaluate(p, False)
+    forces = np.stack([p[0::2, None] * prob.basis[:, 0] + p[1::2, None] * prob.basis[:, 1]], axis=0)[0]
+    flags = 0
+    if best.status <= 0:
+        flags |= FLAG_NOT_CONVERGED
+    if np.any(p[0::2] <= 1e-9 * f_one):
+        flags |= FLAG_LOST_CONTACT
+    total = np.abs(forces).sum()
+    if total > 0 and np.hypot(*forces.sum(axis=0)) > 0.1 * np.hypot(forces[:, 0], forces[:, 1]).sum():
+        flags |= FLAG_UNBALANCED
+    return DiskFit(prob.index, p, forces, 0.5 * float(res @ res), float(math.sqrt(res @ res / nfit)), flags,
+                   count[0], nfit)
+
+
+def _balanced_directions(prob: DiskProblem, count: int) -> np.ndarray:
+    """Normal-force patterns f ≥ 0 (mean 1) with Σ f_k n̂_k = 0: the uniform one projected onto the
+    balanced subspace and ``count`` random ones (fixed seed), those that stay non-negative."""
+    nk = prob.offsets.shape[0]
+    a = prob.basis[:, 0, :].T  # (2, K) inward normals
+    project = np.eye(nk) - np.linalg.pinv(a) @ a
+    rng = np.random.default_rng(12345 + nk)
+    trial = np.vstack([np.ones(nk), rng.dirichlet(np.ones(nk), size=count)])
+    out = []
+    for u in trial:
+        f = project @ u
+        if f.mean() <= 0:
+            continue
+        f = f / f.mean()
+        if f.min() >= 0.05:
+            out.append(f)
+    if not out:  # no balanced pattern with all contacts loaded (e.g. contacts on one side): uniform
+        out.append(np.ones(nk))
+    return np.array(out)
+
+
+def _starts(prob: DiskProblem, opts: SolveOptions, phase: float, bal: np.ndarray, f_one: float) -> list:
+    """Starting points: a coarse scan (every 3rd fit pixel, PSF left out) over balanced normal-force
+    patterns x uniform scales from 0.02 to ``max_fringes`` fringes; the ``starts`` best, and the G² guess."""
+    nk = prob.offsets.shape[0]
+    sub = prob.fit_index[::3]
+    nopsf = np.ones(1)
+    directions = _balanced_directions(prob, 24)
+    levels = f_one * np.geomspace(0.02, opts.max_fringes, opts.scan_points)
+    candidates, costs = [], []
+    scale = math.sqrt(3.0)  # the balance rows weigh as on the full pixel set
+    for f in directions:
+        for s in levels:
+            x = np.zeros(2 * nk)
+            x[0::2] = s * f
+            res, _ = K.patch_residual(x, prob.xs, prob.ys, prob.own_rows, prob.own_cols, sub,
+                                      prob.data[::3], prob.offsets, prob.basis, phase, opts.bright_field, nopsf,
+                                      prob.shape[0], prob.shape[1], 0.0, False)
+            b = bal @ x / scale
+            candidates.append(x)
+            costs.append(float(res @ res + b @ b))
+    order = np.argsort(costs, kind="stable")
+    chosen = []
+    for k in order:
+        x = candidates[k]
+        if all(np.abs(x - y).max() > 0.1 * f_one for y in chosen):
+            chosen.append(x)
+        if len(chosen) == opts.starts:
+            break
+    if prob.guess is not None and prob.guess > 0:
+        x = np.zeros(2 * nk)
+        x[0::2] = prob.guess
+        chosen.append(x)
+    return chosen
+
+
+def _fit_chunk(args):
+    """Fits of a list of disks, with BLAS on one thread (its threads only compete for the cores
+    over these small SVDs: 80x slower measured on a loaded 2-core machine)."""
+    from threadpoolctl import threadpool_limits
+
+    problems, opts = args
+    with threadpool_limits(limits=1):
+        return [fit_disk(p, opts) for p in problems]
+
+
+# ---------------------------------------------------------------------------------------------
+# the whole image
+# ---------------------------------------------------------------------------------------------
+
+
+def solve(image, packing: Packing, *, pixels_per_unit: float, f_sigma: float, psf_sigma: float = 0.0,
+          bright_field: bool = False, balance_weight: float = 0.3, margin_px: float | None = None,
+          max_fringes: float = 6.0, starts: int = 2, pixel_stride: int = 1, tolerance: float = 1e-6,
+          g2_calibration=None, workers: int = 1, progress=None, chunk: int = 8) -> Solution:
+    """Contact forces of ``packing`` fitted to ``image`` (module docstring).
+
+    Uses only the packing's geometry (box, positions, radii, periodic), ``contacts.i/j`` and
+    ``wall_contacts.i/point``; their forces are ignored.
+
+    image           : (rows, columns) intensities in [0, 1], the packing's box at ``pixels_per_unit``
+    f_sigma         : stress-fringe value (force per length, the packing's units)
+    psf_sigma       : Gaussian PSF of the image in pixels, modelled in the fit
+    margin_px       : fit pixels lie this far inside the rim (default 2 + 3 psf_sigma)
+    starts          : fits started from the best points of the scan (the lowest cost wins)
+    pixel_stride    : fit only pixels whose row and column are multiples of it (2: 4x fewer, faster)
+    tolerance       : least_squares' ftol, xtol and gtol
+    g2_calibration  : a ``G2Calibration``; its estimate of each disk's load joins the starts
+    workers         : processes (disks are independent: the result does not depend on it)
+    progress        : callable(done, total) after each chunk of disks, or True for a progress bar
+    """
+    packing = check_packing(packing)
+    ppu = check_ppu(pixels_per_unit)
+    opts = SolveOptions(pixels_per_unit=ppu, f_sigma=check_positive("f_sigma", f_sigma),
+                        psf_sigma=check_non_negative("psf_sigma", psf_sigma), bright_field=bool(bright_field),
+                        balance_weight=check_non_negative("balance_weight", balance_weight),
+                        margin_px=None if margin_px is None else check_non_negative("margin_px", margin_px),
+                        max_fringes=check_positive("max_fringes", max_fringes), starts=int(starts),
+                        pixel_stride=int(pixel_stride), tolerance=check_positive("tolerance", tolerance))
+    if opts.starts < 1:
+        raise fail("starts", starts, "need at least one start")
+    if opts.pixel_stride < 1:
+        raise fail("pixel_stride", pixel_stride, "must be an integer >= 1")
+    if int(workers) < 1:
+        raise fail("workers", workers, "need at least one worker")
+    img = check_image(image, packing, ppu)
+    owners = pixel_owners(packing, ppu)
+    guesses = None
+    if g2_calibration is not None:
+        from .gsquared import disk_g2
+
+        ncontact = np.bincount(np.concatenate([packing.contacts.i, packing.contacts.j, packing.wall_contacts.i]),
+                               minlength=packing.n)
+        # the calibration's diametral load F gives Σ|F| = 2F; spread evenly over the disk's contacts
+        guesses = 2.0 * g2_calibration.force(disk_g2(img, packing, ppu)) / np.maximum(ncontact, 1)
+    problems = _disk_problems(img, packing, opts, owners, guesses)
+    t0 = time.perf_counter()
+    fits = _run(problems, opts, int(workers), progress, max(1, int(chunk)))
+    seconds = time.perf_counter() - t0
+    return _assemble(packing, problems, fits, seconds, opts)
+
+
+def _run(problems, opts, workers, progress, chunk):
+    bar = None
+    if progress is True:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+        bar = Progress("solving disks", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=True)
+        bar.start()
+        task = bar.add_task("fit", total=len(problems))
+        progress = lambda done, total: bar.update(task, completed=done)  # noqa: E731
+    chunks = [problems[k:k + chunk] for k in range(0, len(problems), chunk)]
+    fits, done = [], 0
+    try:
+        if workers == 1:
+            for c in chunks:
+                fits.extend(_fit_chunk((c, opts)))
+                done += len(c)
+                if progress:
+                    progress(done, len(problems))
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                for c, out in zip(chunks, pool.map(_fit_chunk, [(c, opts) for c in chunks])):
+                    fits.extend(out)
+                    done += len(c)
+                    if progress:
+                        progress(done, len(problems))
+    finally:
+        if bar is not None:
+            bar.stop()
+    return fits
+
+
+def _assemble(packing, problems, fits, seconds, opts) -> Solution:
+    m, mw = len(packing.contacts), len(packing.wall_contacts)
+    loads = rim_loads(packing, np.zeros((m, 2)), np.zeros((mw, 2)))
+    side = np.full((m, 2, 2), np.nan)
+    wall = np.zeros((mw, 2))
+    residual = np.full(packing.n, np.nan)
+    weight = np.zeros(packing.n)
+    flags = np.zeros(packing.n, np.int64)
+    evaluations = np.zeros(packing.n, np.int64)
+    for fit in fits:
+        i = fit.index
+        residual[i] = fit.rms
+        flags[i] = fit.flags
+        evaluations[i] = fit.evaluations
+        weight[i] = 0.0 if not np.isfinite(fit.rms) or fit.flags & FLAG_FEW_PIXELS else 1.0 / max(fit.rms**2, 1e-12)
+        k0 = loads.start[i]
+        for k in range(fit.forces.shape[0]):
+            src, sd = loads.source[k0 + k], loads.side[k0 + k]
+            if src < 0:
+                wall[-1 - src] = fit.forces[k]
+            elif sd > 0:
+                side[src, 0] = fit.forces[k]
+            else:
+                side[src, 1] = -fit.forces[k]
+    c = packing.contacts
+    wi, wj = weight[c.i][:, None], weight[c.j][:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        force = np.where(wi + wj > 0, (wi * side[:, 0] + wj * side[:, 1]) / (wi + wj), 0.5 * (side[:, 0] + side[:, 1]))
+        a = np.hypot(side[:, 0, 0], side[:, 0, 1])
+        b = np.hypot(side[:, 1, 0], side[:, 1, 1])
+        mismatch = np.hypot(*(side[:, 0] - side[:, 1]).T) / np.maximum(a, b)
+    force = np.nan_to_num(force)
+    contacts = Contacts(i=c.i, j=c.j, force=force)
+    walls = WallContacts(i=packing.wall_contacts.i, point=packing.wall_contacts.point, force=wall)
+    meta = dict(packing.metadata)
+    meta["photoelastic"] = {"pixels_per_unit": opts.pixels_per_unit, "f_sigma": opts.f_sigma,
+                            "psf_sigma": opts.psf_sigma, "balance_weight": opts.balance_weight,
+                            "margin_px": opts.margin, "bright_field": opts.bright_field,
+                            "pixel_stride": opts.pixel_stride, "flagged_disks": int(np.count_nonzero(flags)),
+                            "median_residual": float(np.nanmedian(residual)) if np.isfinite(residual).any() else None}
+    solved = packing.replace(contacts=contacts, wall_contacts=walls if not packing.periodic else None, metadata=meta)
+    return Solution(packing=solved, residual=residual, flags=flags, side_forces=side, mismatch=np.nan_to_num(mismatch),
+                    seconds=seconds, evaluations=evaluations,
+                    info={"disks": packing.n, "seconds_per_disk": seconds / max(packing.n, 1)})
