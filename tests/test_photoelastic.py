@@ -224,3 +224,59 @@ def test_solve_bad_input_is_one_line():
     disk = diametral_disk(centre=(0.3, 1.1))  # radius 0.49 reaches past x = 0
     with pytest.raises(JamstressError, match=r"^positions\[0\] = .*reaches outside"):
         pe.solve(np.zeros(pe.image_shape(disk, 50.0)), disk, pixels_per_unit=50.0, f_sigma=1.0)
+
+
+# --------------------------------------------------------------------------------------- CLI and files
+
+
+def test_cli_render_solve_analyze(tmp_path):
+    from typer.testing import CliRunner
+
+    from jamstress.cli import app
+
+    runner = CliRunner()
+    src = DATA / "photo_packing_n64.h5"
+    packing = Packing.load(src)
+    ppu = round(packing.box[0] * 30 / 0.7) / packing.box[0]
+    f_sigma = centre_fringes(packing).max()
+    png = tmp_path / "image.png"
+    res = runner.invoke(app, ["photoelastic", "render", str(src), "-o", str(png), "--ppu", str(float(ppu)),
+                              "--f-sigma", str(float(f_sigma)), "--bits", "16"])
+    assert res.exit_code == 0, res.output
+    image = pe.read_image(png)
+    np.testing.assert_allclose(image, pe.render(packing, ppu, f_sigma), atol=0.5 / 65535 + 1e-12)
+    out = tmp_path / "solved.h5"
+    res = runner.invoke(app, ["photoelastic", "solve", str(png), "--packing", str(src), "--ppu", str(float(ppu)),
+                              "--f-sigma", str(float(f_sigma)), "-o", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    solved = Packing.load(out)
+    mag, err = round_trip_errors(packing, type("S", (), {"packing": solved}))
+    assert np.median(err / mag) < 0.02  # 30 px per small diameter, 16-bit quantised, no noise
+    res = runner.invoke(app, ["analyze", str(out), "-o", str(tmp_path / "a.h5"), "--n-max", "8", "--n-bins", "4"])
+    assert res.exit_code == 0, res.output
+    # bad input: one line, exit status 2, no file
+    for args, text in [(["photoelastic", "solve", str(tmp_path / "none.png"), "--packing", str(src), "--ppu", "5",
+                         "--f-sigma", "1", "-o", str(tmp_path / "x.h5")], "no such image file"),
+                       (["photoelastic", "solve", str(src), "--packing", str(src), "--ppu", "5", "--f-sigma", "1",
+                         "-o", str(tmp_path / "x.h5")], "not a readable image"),
+                       (["photoelastic", "solve", str(png), "--packing", str(src), "--ppu", "5", "--f-sigma", "1",
+                         "-o", str(tmp_path / "x.h5")], "image = "),
+                       (["photoelastic", "render", str(src), "-o", str(tmp_path / "y.png"), "--ppu", "5",
+                         "--f-sigma", "-2"], "f_sigma = -2.0")]:
+        res = runner.invoke(app, args)
+        assert res.exit_code == 2 and text in res.output and res.output.count("\n") == 1, res.output
+    assert not (tmp_path / "x.h5").exists() and not (tmp_path / "y.png").exists()
+
+
+def test_read_image_channels_and_orientation(tmp_path):
+    import imageio.v3 as iio
+
+    rgb = np.zeros((4, 5, 3), np.uint8)
+    rgb[0, :, 1] = 255  # top row of the picture, green
+    iio.imwrite(tmp_path / "c.png", rgb)
+    green = pe.read_image(tmp_path / "c.png", channel=1)
+    assert green.shape == (4, 5) and np.all(green[-1] == 1.0) and np.all(green[:-1] == 0.0)  # top = largest y
+    with pytest.raises(JamstressError, match="colour picture with 3 channels"):
+        pe.read_image(tmp_path / "c.png")
+    with pytest.raises(JamstressError, match="^channel = 3: "):
+        pe.read_image(tmp_path / "c.png", channel=3)

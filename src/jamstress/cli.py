@@ -21,6 +21,8 @@ import_app = typer.Typer(no_args_is_help=True, help="Bring packings in: LAMMPS f
 export_app = typer.Typer(no_args_is_help=True, help="Write packings for other codes.")
 app.add_typer(import_app, name="import")
 app.add_typer(export_app, name="export")
+photoelastic_app = typer.Typer(no_args_is_help=True, help="Photoelastic images: render packings, solve images for forces.")
+app.add_typer(photoelastic_app, name="photoelastic")
 
 
 def user_errors(fn):
@@ -369,6 +371,54 @@ def export_lammps(packing_file: Path, out: Path = typer.Option(..., "--out", "-o
     from .io.commands import export_lammps as run
 
     typer.echo(run(packing_file, out, dt=dt, history=history))
+
+
+@photoelastic_app.command("render")
+@user_errors
+def photoelastic_render(packing_file: Path, out: Path = typer.Option(..., "--out", "-o", help="image file (PNG/TIFF)"),
+                        ppu: float = typer.Option(..., help="pixels per length unit"),
+                        f_sigma: float = typer.Option(..., help="stress-fringe value (force per length)"),
+                        psf: float = typer.Option(0.0, help="Gaussian PSF sigma in pixels"),
+                        noise: float = typer.Option(0.0, help="std of additive Gaussian noise"),
+                        seed: int = typer.Option(0, help="noise seed"),
+                        bright_field: bool = typer.Option(False, help="bright field (cos²) instead of dark field"),
+                        supersample: int = typer.Option(1, help="samples per pixel side"),
+                        bits: int = typer.Option(16, help="8 or 16 bits per pixel")):
+    """The dark-field polariscope image of a packing (docs/photoelastic.md)."""
+    from .photoelastic.commands import render_command
+
+    typer.echo(render_command(packing_file, out, ppu=ppu, f_sigma=f_sigma, psf=psf, noise=noise, seed=seed,
+                              bright_field=bright_field, supersample=supersample, bits=bits))
+
+
+@photoelastic_app.command("solve")
+@user_errors
+def photoelastic_solve(image: Path, out: Path = typer.Option(..., "--out", "-o", help="solved packing (HDF5)"),
+                       f_sigma: float = typer.Option(..., help="stress-fringe value (force per length)"),
+                       packing: Optional[Path] = typer.Option(None, help="known geometry (packing HDF5)"),
+                       normal: Optional[Path] = typer.Option(None, help="unpolarised image: detect the disks"),
+                       ppu: Optional[float] = typer.Option(None, help="pixels per length unit (with --packing)"),
+                       channel: Optional[int] = typer.Option(None, help="colour channel of the fringe image"),
+                       normal_channel: Optional[int] = typer.Option(None, help="colour channel of the normal image"),
+                       radii: Optional[str] = typer.Option(None, help="detection: min,max disk radius in pixels"),
+                       psf: float = typer.Option(0.0, help="Gaussian PSF sigma in pixels (modelled)"),
+                       bright_field: bool = typer.Option(False, help="the image is bright field"),
+                       workers: int = typer.Option(1, help="processes"),
+                       pixel_stride: int = typer.Option(1, help="fit every n-th pixel row and column"),
+                       quiet: bool = typer.Option(False, help="no progress bar")):
+    """Contact forces from a photoelastic image; the result feeds `jamstress analyze`."""
+    from .photoelastic.commands import solve_command
+
+    radii_px = None
+    if radii is not None:
+        try:
+            radii_px = tuple(float(v) for v in radii.split(","))
+            assert len(radii_px) == 2
+        except (ValueError, AssertionError):
+            raise JamstressError(f"radii = {radii!r}: expected min,max in pixels") from None
+    typer.echo(solve_command(image, out, ppu=ppu, f_sigma=f_sigma, packing_file=packing, normal_file=normal,
+                             channel=channel, normal_channel=normal_channel, psf=psf, bright_field=bright_field,
+                             workers=workers, pixel_stride=pixel_stride, quiet=quiet, radii_px=radii_px))
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -145,9 +145,10 @@ def _disk_problems(image, packing: Packing, opts: SolveOptions, owners, guesses)
         rp = radius * ppu
         r0, r1 = int(math.ceil(cy - rp)), int(math.floor(cy + rp))
         c0, c1 = int(math.ceil(cx - rp)), int(math.floor(cx + rp))
-        if not packing.periodic and (r0 < 0 or c0 < 0 or r1 >= nrow or c1 >= ncol):
+        past = max(-r0, -c0, r1 - nrow + 1, c1 - ncol + 1, 0) if not packing.periodic else 0
+        if past > 0.1 * rp + 1:  # a detected disk may touch the frame's edge; one beyond it is an error
             raise fail(f"positions[{i}]", tuple(float(v) for v in packing.positions[i]),
-                       f"disk of radius {radius:g} reaches outside the {nrow} x {ncol} image at {ppu:g} px per unit")
+                       f"disk of radius {radius:g} reaches {past} px outside the {nrow} x {ncol} image at {ppu:g} px per unit")
         r0, r1, c0, c1 = r0 - h, r1 + h, c0 - h, c1 + h
         rr = np.arange(r0, r1 + 1)
         cc = np.arange(c0, c1 + 1)

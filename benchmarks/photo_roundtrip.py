@@ -1,0 +1,69 @@
+"""Round trip render -> solve on a packing relaxed at P = 72: accuracy, error vs fringe count, time per disk.
+
+    python benchmarks/photo_roundtrip.py PACKING.h5 [--fringes 0.5,1,1.5,2,3,4,5] [--workers 2] [--disks N]
+
+For each densest-disk fringe count n (Δσ at the most loaded disk's centre = n f_σ): render at 100 px
+per small diameter (ppu rounded so that Lx·ppu is an integer: exact wrap) with a 1 px Gaussian PSF
+and 2 % noise, solve with the PSF modelled, and compare with the packing's own forces:
+ - the fraction of contacts with |ΔF| <= 0.05 (|F| + 0.4 <|F|>)      (issue 17: >= 95 %)
+ - the median |ΔF|/|F| over contacts with |F| above the mean          (issue 17: <= 1 %)
+ - CPU seconds per disk of the fits (process_time of the workers is not visible: wall x workers is
+   printed as the upper bound, and the serial CPU time on --disks disks measured in this process).
+Packings: benchmarks/photo_packings.py. Prints one JSON line per fringe count.
+"""
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from jamstress import Contacts, Packing
+from jamstress.photoelastic import _kernels as K
+from jamstress.photoelastic import render, rim_loads, solve
+
+
+def centre_delta_sigma(p):
+    loads = rim_loads(p)
+    return np.array([K.stress_difference_at(0.0, 0.0, loads.offsets, loads.forces, loads.start[i], loads.start[i + 1])
+                     for i in range(p.n)])
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("packing")
+    ap.add_argument("--fringes", default="0.5,1,1.5,2,3,4,5")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--stride", type=int, default=1)
+    ap.add_argument("--px-per-diameter", type=float, default=100.0)
+    args = ap.parse_args()
+    p = Packing.load(args.packing)
+    ppu = round(p.box[0] * args.px_per_diameter / (2 * p.radii.min())) / p.box[0]
+    blind = p.replace(contacts=Contacts(i=p.contacts.i, j=p.contacts.j))
+    ds0 = centre_delta_sigma(p)
+    f = p.contacts.force
+    mag = np.hypot(f[:, 0], f[:, 1])
+    for n in (float(v) for v in args.fringes.split(",")):
+        f_sigma = ds0.max() / n
+        image = render(p, ppu, f_sigma, psf_sigma=1.0, noise=0.02, seed=1)
+        t0, c0 = time.perf_counter(), time.process_time()
+        sol = solve(image, blind, pixels_per_unit=ppu, f_sigma=f_sigma, psf_sigma=1.0, workers=args.workers,
+                    pixel_stride=args.stride)
+        wall, cpu_main = time.perf_counter() - t0, time.process_time() - c0
+        err = np.hypot(*(sol.packing.contacts.force - f).T)
+        big = mag > mag.mean()
+        row = {"n": p.n, "contacts": len(f), "fringes_max": n, "fringes_median_disk": float(np.median(ds0) / f_sigma),
+               "ppu": ppu, "stride": args.stride,
+               "ok_fraction": float(np.mean(err <= 0.05 * (mag + 0.4 * mag.mean()))),
+               "median_rel_err_above_mean": float(np.median(err[big] / mag[big])),
+               "p95_rel_err_above_mean": float(np.quantile(err[big] / mag[big], 0.95)),
+               "median_rel_err_all": float(np.median(err / np.maximum(mag, 1e-300))),
+               "flagged_disks": int(np.count_nonzero(sol.flags & ~8)), "median_residual": float(np.nanmedian(sol.residual)),
+               "wall_s": wall, "workers": args.workers, "wall_s_per_disk": wall / p.n,
+               "cpu_s_per_disk_upper": wall * args.workers / p.n, "main_cpu_s": cpu_main,
+               "median_evaluations": float(np.median(sol.evaluations[sol.evaluations > 0]))}
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
