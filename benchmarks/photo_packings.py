@@ -5,7 +5,8 @@
 Frictional protocol, HertzMindlin defaults, start at φ = 0.5 and the quick preset's compress
 settings (src/jamstress/reproduce.py): strain step 3e-4, |F|, |τ| < 1e-6, relaxations capped at
 20000 steps, the final state relaxed up to 2e6 steps. tests/data/photo_packing_n64.h5 is
-``python benchmarks/photo_packings.py 64 3 /tmp/n64.h5`` saved again with ``Packing.save`` (without the log).
+``python benchmarks/photo_packings.py 64 3 /tmp/n64.h5`` and photo_packing_n200.h5 is ``... 200 1 /tmp/n200.h5``,
+both saved again with ``Packing.save`` (without the compression log).
 """
 
 import sys

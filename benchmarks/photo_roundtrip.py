@@ -1,14 +1,14 @@
 """Round trip render -> solve on a packing relaxed at P = 72: accuracy, error vs fringe count, time per disk.
 
-    python benchmarks/photo_roundtrip.py PACKING.h5 [--fringes 0.5,1,1.5,2,3,4,5] [--workers 2] [--disks N]
+    python benchmarks/photo_roundtrip.py PACKING.h5 [--fringes 0.5,1,1.5,2,3,4,5] [--workers 2] [--stride 1]
 
 For each densest-disk fringe count n (Δσ at the most loaded disk's centre = n f_σ): render at 100 px
 per small diameter (ppu rounded so that Lx·ppu is an integer: exact wrap) with a 1 px Gaussian PSF
 and 2 % noise, solve with the PSF modelled, and compare with the packing's own forces:
  - the fraction of contacts with |ΔF| <= 0.05 (|F| + 0.4 <|F|>)      (issue 17: >= 95 %)
  - the median |ΔF|/|F| over contacts with |F| above the mean          (issue 17: <= 1 %)
- - CPU seconds per disk of the fits (process_time of the workers is not visible: wall x workers is
-   printed as the upper bound, and the serial CPU time on --disks disks measured in this process).
+ - CPU seconds per disk of the fits (each fit's process time in its worker, Solution.cpu_seconds),
+   and the wall time with --workers processes (the machine is shared: wall time is load-dependent).
 Packings: benchmarks/photo_packings.py. Prints one JSON line per fringe count.
 """
 
@@ -46,10 +46,10 @@ def main():
     for n in (float(v) for v in args.fringes.split(",")):
         f_sigma = ds0.max() / n
         image = render(p, ppu, f_sigma, psf_sigma=1.0, noise=0.02, seed=1)
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0 = time.perf_counter()
         sol = solve(image, blind, pixels_per_unit=ppu, f_sigma=f_sigma, psf_sigma=1.0, workers=args.workers,
                     pixel_stride=args.stride)
-        wall, cpu_main = time.perf_counter() - t0, time.process_time() - c0
+        wall = time.perf_counter() - t0
         err = np.hypot(*(sol.packing.contacts.force - f).T)
         big = mag > mag.mean()
         row = {"n": p.n, "contacts": len(f), "fringes_max": n, "fringes_median_disk": float(np.median(ds0) / f_sigma),
@@ -60,7 +60,8 @@ def main():
                "median_rel_err_all": float(np.median(err / np.maximum(mag, 1e-300))),
                "flagged_disks": int(np.count_nonzero(sol.flags & ~8)), "median_residual": float(np.nanmedian(sol.residual)),
                "wall_s": wall, "workers": args.workers, "wall_s_per_disk": wall / p.n,
-               "cpu_s_per_disk_upper": wall * args.workers / p.n, "main_cpu_s": cpu_main,
+               "cpu_s_per_disk_mean": float(sol.cpu_seconds.mean()),
+               "cpu_s_per_disk_median_fitted": float(np.median(sol.cpu_seconds[sol.evaluations > 0])),
                "median_evaluations": float(np.median(sol.evaluations[sol.evaluations > 0]))}
         print(json.dumps(row), flush=True)
 

@@ -222,7 +222,7 @@ def test_solve_bad_input_is_one_line():
     with pytest.raises(JamstressError, match=r"^image = 'array of shape \(5, 7\)'"):
         pe.solve(np.zeros((5, 7)), packing, pixels_per_unit=ppu, f_sigma=1.0)
     disk = diametral_disk(centre=(0.3, 1.1))  # radius 0.49 reaches past x = 0
-    with pytest.raises(JamstressError, match=r"^positions\[0\] = .*reaches outside"):
+    with pytest.raises(JamstressError, match=r"^positions\[0\] = .*reaches \d+ px outside"):
         pe.solve(np.zeros(pe.image_shape(disk, 50.0)), disk, pixels_per_unit=50.0, f_sigma=1.0)
 
 
@@ -280,3 +280,21 @@ def test_read_image_channels_and_orientation(tmp_path):
         pe.read_image(tmp_path / "c.png")
     with pytest.raises(JamstressError, match="^channel = 3: "):
         pe.read_image(tmp_path / "c.png", channel=3)
+
+
+@pytest.mark.validation
+def test_round_trip_issue_criteria_at_200_disks():
+    # issue 17: >= 150 disks relaxed at P = 72, 100 px per small diameter, densest disk at 1.5 fringes,
+    # 1 px PSF (modelled), 2 % noise: >= 95 % of contacts within 0.05 (|F| + 0.4 <|F|>), median relative
+    # error <= 1 % above the mean force (benchmarks/photo_roundtrip.py prints the same numbers)
+    packing = Packing.load(DATA / "photo_packing_n200.h5")
+    assert packing.n >= 150 and packing.metadata["compression"]["pressure"] == pytest.approx(72, rel=0.01)
+    ppu = round(packing.box[0] * 100 / 0.7) / packing.box[0]
+    f_sigma = centre_fringes(packing).max() / 1.5
+    image = pe.render(packing, ppu, f_sigma, psf_sigma=1.0, noise=0.02, seed=1)
+    blind = packing.replace(contacts=Contacts(i=packing.contacts.i, j=packing.contacts.j))
+    sol = pe.solve(image, blind, pixels_per_unit=ppu, f_sigma=f_sigma, psf_sigma=1.0, workers=2)
+    mag, err = round_trip_errors(packing, sol)
+    assert np.mean(err <= 0.05 * (mag + 0.4 * mag.mean())) >= 0.95
+    big = mag > mag.mean()
+    assert np.median(err[big] / mag[big]) <= 0.01

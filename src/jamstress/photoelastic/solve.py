@@ -75,6 +75,7 @@ class DiskFit:
     flags: int
     evaluations: int
     pixels: int
+    cpu_seconds: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,7 @@ class Solution:
     side_forces    : (M, 2, 2) force on i from j as fitted on disk i [:, 0] and on disk j [:, 1]
     mismatch       : (M,) |F_i←j + F_j←i| / max(|F_i←j|, |F_j←i|)
     seconds        : wall time of the fits;  evaluations: (N,) model evaluations per disk
+    cpu_seconds    : (N,) process time of each disk's fit (in its worker)
     """
 
     packing: Packing
@@ -115,6 +117,7 @@ class Solution:
     mismatch: np.ndarray
     seconds: float
     evaluations: np.ndarray
+    cpu_seconds: np.ndarray
     info: dict = field(default_factory=dict)
 
     def flag_names(self, i: int) -> list:
@@ -182,7 +185,14 @@ def _disk_problems(image, packing: Packing, opts: SolveOptions, owners, guesses)
 
 
 def fit_disk(prob: DiskProblem, opts: SolveOptions) -> DiskFit:
-    """Least-squares forces of one disk (module docstring)."""
+    """Least-squares forces of one disk (module docstring); ``cpu_seconds`` is its process time."""
+    start = time.process_time()
+    fit = _fit_disk(prob, opts)
+    fit.cpu_seconds = time.process_time() - start
+    return fit
+
+
+def _fit_disk(prob: DiskProblem, opts: SolveOptions) -> DiskFit:
     nk = prob.offsets.shape[0]
     npar = 2 * nk
     nfit = prob.fit_index.shape[0]
@@ -416,7 +426,9 @@ def _assemble(packing, problems, fits, seconds, opts) -> Solution:
     weight = np.zeros(packing.n)
     flags = np.zeros(packing.n, np.int64)
     evaluations = np.zeros(packing.n, np.int64)
+    cpu = np.zeros(packing.n)
     for fit in fits:
+        cpu[fit.index] = fit.cpu_seconds
         i = fit.index
         residual[i] = fit.rms
         flags[i] = fit.flags
@@ -449,5 +461,6 @@ def _assemble(packing, problems, fits, seconds, opts) -> Solution:
                             "median_residual": float(np.nanmedian(residual)) if np.isfinite(residual).any() else None}
     solved = packing.replace(contacts=contacts, wall_contacts=walls if not packing.periodic else None, metadata=meta)
     return Solution(packing=solved, residual=residual, flags=flags, side_forces=side, mismatch=np.nan_to_num(mismatch),
-                    seconds=seconds, evaluations=evaluations,
-                    info={"disks": packing.n, "seconds_per_disk": seconds / max(packing.n, 1)})
+                    seconds=seconds, evaluations=evaluations, cpu_seconds=cpu,
+                    info={"disks": packing.n, "seconds_per_disk": seconds / max(packing.n, 1),
+                          "cpu_seconds_per_disk": float(cpu.mean())})
