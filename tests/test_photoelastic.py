@@ -183,11 +183,11 @@ def round_trip_errors(packing, solution):
 
 
 def test_round_trip_on_a_relaxed_packing():
-    # N = 64 relaxed at P = 72 (benchmarks/photo_packings.py); 60 px per small diameter, densest disk at
+    # N = 64 relaxed at P = 72 (benchmarks/photo_packings.py); 40 px per small diameter, densest disk at
     # 1.5 fringes, a modelled 1 px PSF and 2 % noise; every 2nd pixel fitted to keep the test short
     packing = Packing.load(DATA / "photo_packing_n64.h5")
     assert packing.metadata["compression"]["pressure"] == pytest.approx(72, rel=0.01)
-    ppu = round(packing.box[0] * 60 / 0.7) / packing.box[0]
+    ppu = round(packing.box[0] * 40 / 0.7) / packing.box[0]
     f_sigma = centre_fringes(packing).max() / 1.5
     image = pe.render(packing, ppu, f_sigma, psf_sigma=1.0, noise=0.02, seed=5)
     blind = packing.replace(contacts=Contacts(i=packing.contacts.i, j=packing.contacts.j))  # forces withheld
