@@ -9,7 +9,8 @@ and 2 % noise, solve with the PSF modelled, and compare with the packing's own f
  - the median |ΔF|/|F| over contacts with |F| above the mean          (issue 17: <= 1 %)
  - CPU seconds per disk of the fits (each fit's process time in its worker, Solution.cpu_seconds),
    and the wall time with --workers processes (the machine is shared: wall time is load-dependent).
-Packings: benchmarks/photo_packings.py. Prints one JSON line per fringe count.
+Packings: benchmarks/photo_packings.py. Prints one JSON line per fringe count;
+``python benchmarks/photo_roundtrip.py --plot rows.jsonl figure.png`` draws the error-vs-fringes curve.
 """
 
 import argparse
@@ -66,5 +67,32 @@ def main():
         print(json.dumps(row), flush=True)
 
 
+def plot(rows_path, figure):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in open(rows_path) if line.strip()]
+    n = [r["fringes_max"] for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
+    ax[0].plot(n, [100 * r["median_rel_err_above_mean"] for r in rows], "o-", label="median, |F| > <|F|>")
+    ax[0].plot(n, [100 * r["p95_rel_err_above_mean"] for r in rows], "s--", label="95th percentile, |F| > <|F|>")
+    ax[0].axhline(1.0, color="k", lw=0.6, ls=":")
+    ax[0].set(xlabel="fringes at the densest disk's centre", ylabel="|ΔF| / |F| (%)", yscale="log")
+    ax[0].legend(fontsize=7)
+    ax[1].plot(n, [100 * r["ok_fraction"] for r in rows], "o-")
+    ax[1].axhline(95, color="k", lw=0.6, ls=":")
+    ax[1].set(xlabel="fringes at the densest disk's centre", ylabel="contacts within 0.05(|F| + 0.4<|F|>) (%)")
+    fig.suptitle(f"round trip, N = {rows[0]['n']} relaxed at P = 72, 1 px PSF, 2 % noise", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(figure, dpi=130)
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if len(sys.argv) > 1 and sys.argv[1] == "--plot":
+        plot(sys.argv[2], sys.argv[3])
+    else:
+        main()

@@ -23,7 +23,6 @@ with w the inverse mean squared pixel residual of each disk's fit; their disagre
 from __future__ import annotations
 
 import math
-import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -34,7 +33,7 @@ from scipy.optimize import least_squares
 from ..errors import fail
 from ..packing import Contacts, Packing, WallContacts
 from . import _kernels as K
-from .forward import (check_non_negative, check_packing, check_positive, check_ppu, pixel_owners, rim_loads)
+from .forward import check_non_negative, check_packing, check_positive, check_ppu, pixel_owners, rim_loads
 from .gsquared import check_image
 
 FLAG_NOT_CONVERGED = 1      # least_squares stopped without meeting its tolerances
@@ -239,8 +238,8 @@ def _fit_disk(prob: DiskProblem, opts: SolveOptions) -> DiskFit:
     for x0 in _starts(prob, opts, phase, bal, f_one):
         # Levenberg–Marquardt (MINPACK) first: a few QR steps; the trust-region reflective method
         # with the bound f_n >= 0 only when LM ends on a pulling contact
-        out = least_squares(fun, x0, jac=jac, method="lm", x_scale=np.full(npar, f_one), xtol=opts.tolerance, ftol=opts.tolerance,
-                            gtol=opts.tolerance, max_nfev=50 * (npar + 1))
+        out = least_squares(fun, x0, jac=jac, method="lm", x_scale=np.full(npar, f_one), xtol=opts.tolerance,
+                            ftol=opts.tolerance, gtol=opts.tolerance, max_nfev=50 * (npar + 1))
         if np.any(out.x[0::2] < 0):
             x1 = out.x.copy()
             x1[0::2] = np.maximum(x1[0::2], 1e-6 * f_one)
@@ -251,14 +250,13 @@ def _fit_disk(prob: DiskProblem, opts: SolveOptions) -> DiskFit:
             best = out
     p = best.x
     res, _ = evaluate(p, False)
-    forces = np.stack([p[0::2, None] * prob.basis[:, 0] + p[1::2, None] * prob.basis[:, 1]], axis=0)[0]
+    forces = p[0::2, None] * prob.basis[:, 0] + p[1::2, None] * prob.basis[:, 1]
     flags = 0
     if best.status <= 0:
         flags |= FLAG_NOT_CONVERGED
     if np.any(p[0::2] <= 1e-9 * f_one):
         flags |= FLAG_LOST_CONTACT
-    total = np.abs(forces).sum()
-    if total > 0 and np.hypot(*forces.sum(axis=0)) > 0.1 * np.hypot(forces[:, 0], forces[:, 1]).sum():
+    if np.hypot(*forces.sum(axis=0)) > 0.1 * np.hypot(forces[:, 0], forces[:, 1]).sum():
         flags |= FLAG_UNBALANCED
     return DiskFit(prob.index, p, forces, 0.5 * float(res @ res), float(math.sqrt(res @ res / nfit)), flags,
                    count[0], nfit)
