@@ -11,6 +11,9 @@ jamstress and stores image, geometry, true and solved forces and the per-disk CP
 The pepe side fits the first ``--disks`` disks with ``forceOptimize`` (its defaults: Nelder–Mead on
 magnitudes and α, forces started at the truth x 0.8 with α = 0 and β at the true contact angles,
 force balance weighting 0.2), and compares force magnitudes (convention-free) with the truth.
+The image depends on F/f_σ only, so pepe gets forces and f_σ divided by the mean true force (its
+default bounds and tolerances are made for forces of order 1 N; with forces of order 100 it stays
+at its starting point).
 pepe's β: contact at row offset R cos β, column offset R sin β (its evaluateStress), checked here by
 rendering a diametral load with pepe's genSyntheticResponse against the jamstress image.
 """
@@ -47,13 +50,15 @@ def pepe_side(npz, out, ndisks):
 
     d = np.load(npz)
     image, ppu, f_sigma = d["image"], float(d["ppu"]), float(d["f_sigma"])
+    unit = float(np.mean(np.hypot(d["forces"][:, 0], d["forces"][:, 1])))
+    f_sigma /= unit  # forces below are in units of the mean force
     rows = []
     done = 0
     for i in range(len(d["radii"])):
         k0, k1 = d["start"][i], d["start"][i + 1]
         if k1 - k0 < 2:
             continue
-        off, true, ours = d["offsets"][k0:k1], d["forces"][k0:k1], d["solved"][k0:k1]
+        off, true, ours = d["offsets"][k0:k1], d["forces"][k0:k1] / unit, d["solved"][k0:k1] / unit
         beta = np.arctan2(off[:, 0], off[:, 1])
         radius_px = float(d["radii"][i] * ppu)
         centre = [d["centres"][i, 1] * ppu - 0.5, d["centres"][i, 0] * ppu - 0.5]  # [row, col]
