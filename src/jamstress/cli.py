@@ -243,7 +243,8 @@ def ensemble(
 @user_errors
 def reproduce(
     out: Path = typer.Option(Path("report"), "--out", "-o", help="report directory (runs/, analysis/, index.html)"),
-    preset: str = typer.Option("quick", help="quick (≤ 20 min on 2 cores) | paper (N = 16000, long)"),
+    preset: str = typer.Option("quick", help="quick (≤ 20 min on 2 cores) | paper (N = 16000, long) | scaling "
+                               "(the size/protocol campaign, docs/scaling.md)"),
     samples: Optional[int] = typer.Option(None, help="samples per protocol [preset]"),
     n: Optional[int] = typer.Option(None, help="disks per sample [preset]"),
     mu: Optional[float] = typer.Option(None, help="friction coefficient μ [preset]"),
@@ -256,10 +257,26 @@ def reproduce(
     backend: str = typer.Option("numba", help="numba (CPU workers) | cuda (all samples as one GPU batch; "
                                 "preset paper)"),
     quiet: bool = typer.Option(False, help="no live progress display"),
+    cell: Optional[str] = typer.Option(None, help="scaling: run one cell (e.g. n400-r3e-4) [the whole plan]"),
+    protocol: Optional[str] = typer.Option(None, help="scaling: one protocol of the cell [both]"),
+    sample_range: Optional[str] = typer.Option(None, help="scaling: samples first:end of the cell [0:plan]"),
+    records: Optional[Path] = typer.Option(None, help="scaling: records file to update [OUT/scaling.json]"),
+    commit: bool = typer.Option(False, help="scaling: git-commit the records file after every recorded sample"),
+    record_only: bool = typer.Option(False, help="scaling: only record finished samples and write the report"),
 ):
-    """The paper's result in one command: both protocols, analysis, figures 1–6 and a report."""
+    """The paper's result in one command: both protocols, analysis, figures 1–6 and a report.
+    ``--preset scaling``: the scaling campaign (jamstress.scaling), one worker, records per sample."""
     from .reproduce import reproduce as run
 
+    if preset == "scaling":
+        from .scaling import reproduce_scaling
+
+        reproduce_scaling(out, records=records, cell=cell, protocol=protocol, sample_range=sample_range,
+                          samples=samples, commit=commit, record_only=record_only, quiet=quiet,
+                          overrides={"n": n, "mu": mu, "kn": kn, "gamma_n": gamma_n, "dt": dt, "workers": workers,
+                                     "scheduler": scheduler, "backend": None if backend == "numba" else backend,
+                                     "master_seed": None if master_seed == 1 else master_seed})
+        return
     with EnsembleProgress(quiet) as progress:
         results = run(out, preset, master_seed=master_seed, workers=workers, scheduler=scheduler, backend=backend,
                       command=_command_line(), progress=progress, samples=samples, n=n, mu=mu, kn=kn,

@@ -36,6 +36,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import backends
 from ._version import __version__
+from .analysis import _git_commit
 from .config import ModelConfig, PackingConfig, one_line
 from .errors import JamstressError, fail
 from .h5 import load_metadata
@@ -157,7 +158,7 @@ def _sample_start(spec: EnsembleSpec, index: int):
 def _save_sample(result, spec: EnsembleSpec, index: int, paths: dict) -> dict:
     result.packing = result.packing.replace(metadata={**result.packing.metadata, "ensemble": {
         "protocol": spec.protocol, "index": index, "seed": sample_seed(spec.master_seed, index),
-        "master_seed": spec.master_seed}})
+        "master_seed": spec.master_seed, "git_commit": _git_commit()}})
     result.save(paths["file"])
     paths["checkpoint"].unlink(missing_ok=True)
     paths["progress"].unlink(missing_ok=True)
@@ -324,7 +325,8 @@ class _DaskPool:
 
 
 def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = None, scheduler: str | None = None,
-                  retries: int = 2, progress: Callable[[dict], None] | None = None, backend: str = "numba") -> Manifest:
+                  retries: int = 2, progress: Callable[[dict], None] | None = None, backend: str = "numba",
+                  first: int = 0) -> Manifest:
     """Run (or resume) the ensembles ``specs`` into ``outdir``; returns the manifest.
 
     workers   : parallel samples (default: the machine's cores)
@@ -334,6 +336,7 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     backend   : a name of ``jamstress.backends``: with the capability "batching" ("cuda") all pending samples
                 run as one batch in this process; otherwise ("numba") in the workers, each sample
                 checkpointed (the backend needs "checkpoints")
+    first     : run only samples with index >= first (with ``spec.samples`` as the end: one range of samples)
     Raises JamstressError (one line) at the end if any sample failed.
     """
     b = backends.get(backend)
@@ -355,7 +358,8 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     manifest.save()
     by_protocol = {s.protocol: s for s in specs}
     todo = [s for s in manifest.data["samples"].values()
-            if s["protocol"] in by_protocol and s["index"] < by_protocol[s["protocol"]].samples and s["status"] != "done"]
+            if s["protocol"] in by_protocol and first <= s["index"] < by_protocol[s["protocol"]].samples
+            and s["status"] != "done"]
     todo.sort(key=lambda s: (s["index"], s["protocol"]))  # interleave protocols: partial results stay comparable
     total = sum(s.samples for s in specs)
     if not todo:
