@@ -420,9 +420,7 @@ def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | 
         def on_progress(st, c=c):
             if records is not None and st["done"] != state["done"]:
                 if state["done"] is not None:
-                    new = record_and_commit(out / "runs", records, [c], commit, str(out))
-                    if new and log:
-                        log(f"recorded {', '.join(new)}")
+                    _record_logged(out, records, c, commit, log)
                 state["done"] = st["done"]
             if log and time.time() - state["t"] >= 60:
                 state["t"] = time.time()
@@ -438,9 +436,19 @@ def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | 
             log(f"{c}: samples {first}..{end - 1} of {', '.join(s.protocol for s in specs)}")
         run_ensembles(specs, out / "runs" / c, workers=1, progress=on_progress, first=first)
         if records is not None:
-            new = record_and_commit(out / "runs", records, [c], commit, str(out))
-            if new and log:
-                log(f"recorded {', '.join(new)}")
+            _record_logged(out, records, c, commit, log)
+
+
+def _record_logged(out: Path, records, cell: str, commit: bool, log) -> None:
+    """record_and_commit while samples run: a failure is logged (the samples go on; record later)."""
+    try:
+        new = record_and_commit(out / "runs", records, [cell], commit, str(out))
+    except Exception as exc:  # noqa: BLE001 - never stop a running campaign for its bookkeeping
+        if log:
+            log(f"recording failed ({type(exc).__name__}: {exc}); run --record-only later")
+        return
+    if new and log:
+        log(f"recorded {', '.join(new)}")
 
 
 def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_range=None, samples=None,
