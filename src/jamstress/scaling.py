@@ -120,17 +120,15 @@ def analysis_parameters(n: int) -> dict:
 
 
 # ---------------------------------------------------------------------------- per-sample records
-def sample_record(path, analysis: dict) -> dict:
-    """The record of one finished sample file: summary numbers and its S_P / V_P contributions."""
-    from . import stress as st
-    from .packing import Packing
+def sample_contributions(packing, analysis: dict) -> dict:
+    """One packing's additive parts of the ensemble S_P and V_P on the fixed bins and radii of ``analysis``.
 
-    pk = Packing.load(path)
-    summary = pk.metadata.get("compression", {})
-    ens = pk.metadata.get("ensemble", {})
-    if not summary or not ens:
-        raise JamstressError(f"{path}: not an ensemble sample (no compression/ensemble metadata)")
-    sp = st.pressure_spectrum(pk, n_bins=analysis["n_bins"], n_max=analysis["n_max"], tol=analysis["tol"],
+    sp: S (shell mean of A|P_k|², None where the bin has no mode), counts (modes, ±k both), k (their
+    mean |k|), one entry per k-bin; vp: within (⟨(X − ⟨X⟩_s)²⟩ over the circles of this sample, per
+    radius) and mean (its box pressure, the k = 0 term)."""
+    from . import stress as st
+
+    sp = st.pressure_spectrum(packing, n_bins=analysis["n_bins"], n_max=analysis["n_max"], tol=analysis["tol"],
                               k_range=tuple(analysis["k_range"]))
     edges = np.asarray(analysis["k_edges"])
     nb = edges.size - 1
@@ -138,17 +136,29 @@ def sample_record(path, analysis: dict) -> dict:
     for k, s, c in zip(sp.k, sp.S, sp.counts):
         b = int(np.clip(np.searchsorted(edges, k, side="right") - 1, 0, nb - 1))
         S[b], counts[b], kmean[b] = float(s), int(c), float(k)
-    vp = st.pressure_variance(pk, analysis["radii"], analysis["variance_method"])
+    vp = st.pressure_variance(packing, analysis["radii"], analysis["variance_method"])
+    return {"sp": {"S": S, "counts": counts, "k": kmean},
+            "vp": {"within": [float(v) for v in vp.contributions[0]], "mean": float(st.pressure(packing))}}
+
+
+def sample_record(path, analysis: dict) -> dict:
+    """The record of one finished sample file: its summary numbers and ``sample_contributions``."""
+    from .packing import Packing
+
+    pk = Packing.load(path)
+    summary = pk.metadata.get("compression", {})
+    ens = pk.metadata.get("ensemble", {})
+    if not summary or not ens:
+        raise JamstressError(f"{path}: not an ensemble sample (no compression/ensemble metadata)")
+    parts = sample_contributions(pk, analysis)
     jam = summary.get("jamming") or {}
     return {"index": int(ens["index"]), "seed": int(ens["seed"]), "file": str(path),
             "git_commit": ens.get("git_commit", "unknown"),
             "packing_fraction": float(summary["packing_fraction"]),
             "jamming_packing_fraction": None if jam.get("packing_fraction") is None else float(jam["packing_fraction"]),
-            "pressure": float(st.pressure(pk)), "z": float(summary["z"]), "z_mechanical": float(summary["z_mechanical"]),
+            "pressure": parts["vp"]["mean"], "z": float(summary["z"]), "z_mechanical": float(summary["z_mechanical"]),
             "md_steps": int(summary["md_steps"]), "cycles": int(summary["cycles"]),
-            "wall_time_s": float(summary["wall_time_s"]), "relaxed": bool(summary["relaxed"]),
-            "sp": {"S": S, "counts": counts, "k": kmean},
-            "vp": {"within": [float(v) for v in vp.contributions[0]], "mean": float(st.pressure(pk))}}
+            "wall_time_s": float(summary["wall_time_s"]), "relaxed": bool(summary["relaxed"]), **parts}
 
 
 # ---------------------------------------------------------------------------- ensemble numbers
@@ -337,15 +347,16 @@ def record(runs: Path, records, cells=None, out_label: str | None = None) -> lis
     return new
 
 
-def commit_records(records, message: str, retries: int = 10) -> bool:
-    """``git add`` + ``git commit -- records`` in the records file's repository (only that file is
-    committed; other staged changes stay staged). Retries while another git holds the index lock."""
+def commit_paths(records, others, message: str, retries: int = 10) -> bool:
+    """``git add`` + ``git commit -- <records and others>`` in the records file's repository (only these files
+    are committed; other staged changes stay staged). Retries while another git holds the index lock."""
     records = Path(records).resolve()
     repo = records.parent
+    names = [str(Path(p).resolve()) for p in (records, *others)]
     for attempt in range(retries):
-        add = subprocess.run(["git", "-C", str(repo), "add", "--", records.name], capture_output=True, text=True)
+        add = subprocess.run(["git", "-C", str(repo), "add", "--", *names], capture_output=True, text=True)
         if add.returncode == 0:
-            done = subprocess.run(["git", "-C", str(repo), "commit", "-q", "-m", message, "--", records.name],
+            done = subprocess.run(["git", "-C", str(repo), "commit", "-q", "-m", message, "--", *names],
                                   capture_output=True, text=True)
             if done.returncode == 0:
                 return True
@@ -373,9 +384,14 @@ def _commit_message(records, new: list[str]) -> str:
 
 
 def record_and_commit(runs, records, cells=None, commit: bool = True, out_label: str | None = None) -> list[str]:
+    """``record``; when there are new samples, regenerate the report next to the records (``write_report``)
+    and, with ``commit``, git-commit records, report and figures."""
     new = record(runs, records, cells, out_label)
-    if new and commit:
-        commit_records(records, _commit_message(records, new))
+    if new:
+        md = write_report(records)
+        if commit:
+            commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                         _commit_message(records, new))
     return new
 
 
@@ -471,10 +487,272 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
     if record_only:
         if cell is not None:
             _cell(cell)
-        new = record_and_commit(out / "runs", records, [cell] if cell else None, commit, str(out))
-        log(f"recorded {', '.join(new) if new else 'nothing new'}")
+        new = record(out / "runs", records, [cell] if cell else None, str(out))
+        md = write_report(records)
+        log(f"recorded {', '.join(new) if new else 'nothing new'}; report {md}")
+        if commit:
+            commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                         _commit_message(records, new) if new else "docs/scaling.md: report regenerated from the records")
     else:
         record_and_commit(out / "runs", records, [cell] if cell else None, commit, str(out))
         run_campaign(out, records, cell=cell, protocol=protocol, sample_range=rng, samples=samples, commit=commit,
                      log=log)
     return records
+
+
+# ---------------------------------------------------------------------------- the report (from the records alone)
+Q1_RADII = (0, 4, 7)  # indices into the radii of an N: one diameter, the middle, L/4
+Q1_QUANTITIES = ("packing_fraction", "jamming_packing_fraction", "z_mechanical", "sp0", "sp1", "sp2",
+                 "vp0", "vp1", "vp2")
+PAPER = {"frictional": {"nu": 1.0, "eta": 1.0}, "frictionless-until-jamming": {"nu": 0.0, "eta": 2.0}}
+SHORT = {"frictional": "frictional", "frictionless-until-jamming": "frictionless until jamming"}
+
+
+def q1_values(entry: dict) -> dict:
+    """The Q1 comparison quantities of one entry: name -> (label, value, error)."""
+    e = entry["ensemble"]
+    out = {"packing_fraction": ("φ", *e["packing_fraction"]),
+           "jamming_packing_fraction": ("φ_J", *e["jamming_packing_fraction"]),
+           "z_mechanical": ("Z (non-rattlers)", *e["z_mechanical"])}
+    sp = e.get("sp")
+    for i in range(3):
+        if sp is not None and i < len(sp["k"]):
+            out[f"sp{i}"] = (f"S_P/⟨P⟩² at k = {sp['k'][i]:.3g}", sp["S_over_P2"][i], sp["S_over_P2_err"][i])
+        else:
+            out[f"sp{i}"] = (f"S_P/⟨P⟩², bin {i}", None, None)
+    vp = e.get("vp")
+    for i, r in enumerate(Q1_RADII):
+        if vp is not None:
+            out[f"vp{i}"] = (f"V_P at R = {vp['R'][r]:.3g}", vp["V"][r], vp["V_err"][r])
+        else:
+            out[f"vp{i}"] = (f"V_P, radius {r}", None, None)
+    return out
+
+
+def difference_sigma(a, b):
+    """(a − b)/√(σa² + σb²) of two (label, value, err) triples; None when either lacks an error."""
+    if None in (a[1], a[2], b[1], b[2]) or math.hypot(a[2], b[2]) == 0:
+        return None
+    return (a[1] - b[1]) / math.hypot(a[2], b[2])
+
+
+def _fmt(value, err, digits=4):
+    if value is None:
+        return "–"
+    if err is None:
+        return f"{value:.{digits}g}"
+    return f"{value:.{digits}g} ± {err:.2g}"
+
+
+def q1_comparison(data: dict, n: int = 400) -> list[dict]:
+    """Every rung against the finest rung present (the paper's when it exists), per protocol and quantity."""
+    rows = []
+    for proto in PROTOCOL_NAMES:
+        entries = {r: data["entries"].get(entry_key(f"n{n}-{r}", proto)) for r in RUNGS}
+        entries = {r: e for r, e in entries.items() if e and e["samples"]}
+        if len(entries) < 2:
+            continue
+        ref = [r for r in RUNGS if r in entries][-1]
+        rv = q1_values(entries[ref])
+        for rung, entry in entries.items():
+            if rung == ref:
+                continue
+            v = q1_values(entry)
+            for q in Q1_QUANTITIES:
+                rows.append({"protocol": proto, "rung": rung, "reference": ref, "quantity": q, "label": v[q][0],
+                             "value": v[q][1:], "reference_value": rv[q][1:], "sigma": difference_sigma(v[q], rv[q])})
+    return rows
+
+
+def _trend(points):
+    """Weighted least-squares slope of y against ln N, its error and σ-level; points: (N, y, err)."""
+    pts = [(n, y, e) for n, y, e in points if y is not None and e is not None and e > 0]
+    if len(pts) < 2:
+        return None
+    x = np.log([p[0] for p in pts])
+    y = np.array([p[1] for p in pts])
+    w = 1.0 / np.array([p[2] for p in pts]) ** 2
+    A = np.stack([np.ones_like(x), x], axis=1)
+    cov = np.linalg.inv(A.T @ (w[:, None] * A))
+    slope = float((cov @ (A.T @ (w * y)))[1])
+    err = float(math.sqrt(cov[1, 1]))
+    return {"slope_per_ln_n": slope, "err": err, "sigma": slope / err, "n_values": [int(p[0]) for p in pts]}
+
+
+def ladder(data: dict) -> dict:
+    """Q2: per protocol, the r3e-4 entries by N (N = 400 included as the ladder's first rung)."""
+    out = {}
+    for proto in PROTOCOL_NAMES:
+        rows = []
+        for cell, c in CELLS.items():
+            e = data["entries"].get(entry_key(cell, proto))
+            if c["rung"] == "r3e-4" and e and e["samples"]:
+                rows.append((c["n"], e))
+        out[proto] = sorted(rows, key=lambda r: r[0])
+    return out
+
+
+def _planned(cell: str) -> int:
+    return max([n for c, n in PLAN if c == cell] or [0])
+
+
+def write_figures(data: dict, figdir) -> list[Path]:
+    """scaling_sp.png (S_P/⟨P⟩² for every N, both protocols, k⁻¹ guide) and scaling_exponents.png (ν, η vs N)."""
+    from . import plotting  # noqa: F401 - selects the Agg backend
+    import matplotlib.pyplot as plt
+
+    figdir = Path(figdir)
+    figdir.mkdir(parents=True, exist_ok=True)
+    lad = ladder(data)
+    colors = {"frictional": plt.cm.Reds, "frictionless-until-jamming": plt.cm.Blues}
+    fig, ax = plt.subplots(figsize=(6.0, 4.5))
+    kall = []
+    for proto, rows in lad.items():
+        for j, (n, e) in enumerate(rows):
+            sp = e["ensemble"].get("sp")
+            if not sp:
+                continue
+            k = np.array(sp["k"], dtype=float)
+            s = np.array(sp["S_over_P2"], dtype=float)
+            err = np.array([np.nan if v is None else v for v in sp["S_over_P2_err"]], dtype=float)
+            c = colors[proto](0.45 + 0.5 * (j + 1) / max(1, len(rows)))
+            ax.errorbar(k, s, yerr=err, fmt="o-" if proto == "frictional" else "s--", ms=3, lw=1, color=c,
+                        capsize=2, label=f"{SHORT[proto]}, N = {n} ({e['ensemble']['n_samples']})")
+            kall.extend(k[np.isfinite(s)])
+    if kall:
+        k0 = np.geomspace(min(kall), max(kall), 20)
+        ys = [v for rows in lad.values() for _, e in rows for v in (e["ensemble"].get("sp") or {}).get("S_over_P2", [])
+              if v is not None]
+        ax.plot(k0, 0.5 * max(ys) * k0[0] / k0, "k:", lw=1, label=r"$k^{-1}$ (paper, frictional)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"wavenumber $k$ (1/length, reduced units)")
+    ax.set_ylabel(r"$S_P(k)/\langle P\rangle^2$ (area)")
+    ax.set_title("pressure spectrum by N (strain step 3e-4, cap 2e4)", fontsize=9)
+    ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    paths = [figdir / "scaling_sp.png"]
+    fig.savefig(paths[0], dpi=120)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(8.0, 3.5))
+    for ax, name, label in zip(axes, ("nu", "eta"), ("ν (S_P ∝ k^−ν)", "η (V_P ∝ R^−η)")):
+        for proto, rows in lad.items():
+            pts = [(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in rows
+                   if e["ensemble"].get(name) is not None]
+            if pts:
+                ax.errorbar([p[0] for p in pts], [p[1] for p in pts],
+                            yerr=[np.nan if p[2] is None else p[2] for p in pts],
+                            fmt="o-" if proto == "frictional" else "s--", capsize=3,
+                            color="tab:red" if proto == "frictional" else "tab:blue", label=SHORT[proto])
+            ax.axhline(PAPER[proto][name], color="tab:red" if proto == "frictional" else "tab:blue", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_xlabel("N (disks)")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    fig.suptitle("exponents vs N (jackknife errors; dotted: the paper at N = 16000)", fontsize=9)
+    fig.tight_layout()
+    paths.append(figdir / "scaling_exponents.png")
+    fig.savefig(paths[1], dpi=120)
+    plt.close(fig)
+    return paths
+
+
+def write_report(records, md_path=None, figdir=None) -> Path:
+    """scaling.md (status, Q1 table and verdict, Q2 table and trend) and the two figures, from the records alone."""
+    records = Path(records)
+    data = load_records(records)
+    md_path = Path(md_path) if md_path is not None else records.with_suffix(".md")
+    figdir = Path(figdir) if figdir is not None else md_path.parent / "figures"
+    figs = write_figures(data, figdir)
+    L = ["# The scaling campaign: protocol convergence (Q1) and the size ladder (Q2)", "",
+         f"Generated by `jamstress reproduce --preset scaling --record-only` from `{records.name}` alone "
+         "(the per-sample records; packing files are not in git). Model: μ 1, γ_n 5e4, dt 1e-4 (docs/calibration.md), "
+         f"kn 2e5, target P 72, dilute start φ {START_PACKING_FRACTION}, master seed {MASTER_SEED} for both protocols "
+         "(sample i of both starts from the same packing). Errors are standard errors over samples; ν and η errors "
+         "are jackknife over samples (≥ 3 samples), else fit errors.", "",
+         "## Status", "", "| cell | protocol | strain step | relaxation cap | force tol | samples recorded / planned | "
+         "relaxed | MD steps per sample | commits |", "|---|---|---|---|---|---|---|---|---|"]
+    for cell in CELLS:
+        for proto in PROTOCOL_NAMES:
+            e = data["entries"].get(entry_key(cell, proto))
+            planned = _planned(cell)
+            if e is None and not planned:
+                continue
+            r = RUNGS[CELLS[cell]["rung"]]
+            got = e["ensemble"]["n_samples"] if e else 0
+            commits = ", ".join(sorted({s["git_commit"][:8] for s in e["samples"]})) if e else ""
+            steps = _fmt(*e["ensemble"]["md_steps"], digits=3) if e and got else "–"
+            relaxed = f"{e['ensemble']['relaxed_samples']}/{got}" if e else "–"
+            L.append(f"| {cell} | {SHORT[proto]} | {r['strain_step']:g} | {r['max_relax_steps']:g} | {r['force_tol']:g} "
+                     f"| {got} / {planned} | {relaxed} | {steps} | {commits} |")
+    L += ["", "## Q1: does the finite-rate protocol converge to the paper's? (N = 400)", ""]
+    for proto in PROTOCOL_NAMES:
+        entries = [(r, data["entries"].get(entry_key(f"n400-{r}", proto))) for r in RUNGS]
+        entries = [(r, e) for r, e in entries if e and e["samples"]]
+        if not entries:
+            continue
+        vals = [(r, q1_values(e), e["ensemble"]["n_samples"]) for r, e in entries]
+        L += [f"### {SHORT[proto]}", "", "| quantity | " + " | ".join(
+            f"{r} ({RUNGS[r]['strain_step']:g}, cap {RUNGS[r]['max_relax_steps']:g}; {n} samples)" for r, _, n in vals) + " |",
+            "|---|" + "---|" * len(vals)]
+        for q in Q1_QUANTITIES:
+            L.append(f"| {vals[0][1][q][0]} | " + " | ".join(_fmt(v[q][1], v[q][2]) for _, v, _ in vals) + " |")
+        L.append("")
+    rows = q1_comparison(data)
+    if rows:
+        L += ["Differences (rung − reference)/σ, σ the two standard errors combined; **bold**: beyond 2σ:", "",
+              "| protocol | rung vs reference | " + " | ".join(q for q in Q1_QUANTITIES) + " |",
+              "|---|---|" + "---|" * len(Q1_QUANTITIES)]
+        pairs = sorted({(r["protocol"], r["rung"], r["reference"]) for r in rows}, key=lambda t: (t[0], t[1]))
+        for proto, rung, ref in pairs:
+            cells = []
+            for q in Q1_QUANTITIES:
+                s = next(r["sigma"] for r in rows if (r["protocol"], r["rung"], r["quantity"]) == (proto, rung, q))
+                cells.append("–" if s is None else (f"**{s:+.1f}**" if abs(s) > 2 else f"{s:+.1f}"))
+            L.append(f"| {SHORT[proto]} | {rung} vs {ref} | " + " | ".join(cells) + " |")
+        L += ["", "Quantities: " + "; ".join(f"{q}: {lab}" for q, lab in
+                                                 ((q, q1_values(data['entries'][entry_key('n400-r3e-4', PROTOCOL_NAMES[0])])[q][0])
+                                                  for q in Q1_QUANTITIES)) + ".", ""]
+        L += ["**Q1 verdict (so far):** " + q1_verdict(rows), ""]
+    else:
+        L += ["**Q1 verdict:** not yet measurable (fewer than two rungs with samples for a protocol).", ""]
+    L += ["## Q2: does the frictional ν rise and η fall with N? (strain step 3e-4, cap 2e4)", "",
+          "| N | protocol | samples | φ | φ_J | Z (non-rattlers) | ν | η |", "|---|---|---|---|---|---|---|---|"]
+    lad = ladder(data)
+    for proto, rows_ in lad.items():
+        for n, e in rows_:
+            en = e["ensemble"]
+            L.append(f"| {n} | {SHORT[proto]} | {en['n_samples']} | {_fmt(*en['packing_fraction'])} | "
+                     f"{_fmt(*en['jamming_packing_fraction'])} | {_fmt(*en['z_mechanical'])} | "
+                     f"{_fmt(en['nu'], en['nu_err'], 3)} | {_fmt(en['eta'], en['eta_err'], 3)} |")
+    L += ["", f"![S_P by N]({figs[0].relative_to(md_path.parent)})", "",
+          f"![nu and eta by N]({figs[1].relative_to(md_path.parent)})", "", "**Q2 verdict (so far):** " + q2_verdict(lad), ""]
+    md_path.write_text("\n".join(L) + "\n")
+    return md_path
+
+
+def q1_verdict(rows: list[dict]) -> str:
+    parts = []
+    for proto in PROTOCOL_NAMES:
+        for rung in RUNGS:
+            sel = [r for r in rows if r["protocol"] == proto and r["rung"] == rung and r["sigma"] is not None]
+            if not sel:
+                continue
+            worst = max(sel, key=lambda r: abs(r["sigma"]))
+            beyond = [r["quantity"] for r in sel if abs(r["sigma"]) > 2]
+            parts.append(f"{SHORT[proto]} {rung} vs {worst['reference']}: {len(beyond)} of {len(sel)} quantities beyond "
+                         f"2σ (largest {worst['sigma']:+.1f}σ, {worst['label']})")
+    return "; ".join(parts) + "." if parts else "no comparison with errors yet."
+
+
+def q2_verdict(lad: dict) -> str:
+    parts = []
+    for proto, rows in lad.items():
+        for name in ("nu", "eta"):
+            t = _trend([(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in rows])
+            if t is None:
+                parts.append(f"{SHORT[proto]} {name}: fewer than two N with an error")
+            else:
+                parts.append(f"{SHORT[proto]} {name}: d{name}/d ln N = {t['slope_per_ln_n']:+.3f} ± {t['err']:.3f} "
+                             f"({t['sigma']:+.1f}σ) over N = {', '.join(map(str, t['n_values']))}")
+    return "; ".join(parts) + "."

@@ -1,0 +1,144 @@
+"""The scaling campaign's records (docs/scaling.json): ensemble numbers from per-sample records alone."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jamstress import scaling
+from jamstress import stress as st
+from jamstress.errors import JamstressError
+from jamstress.stress import synthetic
+
+RECORDS = Path(__file__).resolve().parents[1] / "docs" / "scaling.json"
+
+
+def _analysis(packings, n_bins=6, n_radii=5):
+    """Fixed bins and radii for the synthetic packings (as analysis_parameters does for a campaign N)."""
+    lmin = min(min(p.box) for p in packings)
+    lmax = max(max(p.box) for p in packings)
+    k_range = [2 * math.pi / lmax, 2 * math.pi * 16 / lmin]
+    edges = np.geomspace(k_range[0] * (1 - 1e-9), k_range[1] * (1 + 1e-9), n_bins + 1)
+    return {"n_bins": n_bins, "n_max": 16, "tol": 1e-10, "k_range": k_range, "k_edges": list(edges),
+            "radii": list(np.geomspace(1.0, lmin / 4, n_radii)), "variance_method": "fourier",
+            "nu_range": [0.0, 3.0], "eta_range": [1.5, lmin / 4]}
+
+
+def test_ensemble_numbers_from_records_equal_the_stress_api_on_the_packings():
+    # four force-balanced random packings with different boxes: the per-sample parts recombine into
+    # exactly what jamstress.stress computes on the whole ensemble (S_P, V_P, errors, ν, η and jackknife)
+    packings = [synthetic.balanced_contacts(150, density, seed) for density, seed in
+                ((1.2, 1), (1.25, 2), (1.18, 3), (1.22, 4))]
+    a = _analysis(packings)
+    recs = []
+    for s, p in enumerate(packings):
+        parts = scaling.sample_contributions(p, a)
+        recs.append({"index": s, "pressure": parts["vp"]["mean"], "relaxed": True, "packing_fraction": 0.8,
+                     "jamming_packing_fraction": None, "z": 4.0, "z_mechanical": 4.0, "md_steps": 1,
+                     "wall_time_s": 1.0, **parts})
+    e = scaling.ensemble_from_records({"samples": recs[::-1], "analysis": a})  # order does not matter
+    kw = {"n_bins": a["n_bins"], "n_max": a["n_max"], "tol": a["tol"], "k_range": tuple(a["k_range"])}
+    sp = st.pressure_spectrum(packings, **kw)
+    assert np.allclose(e["sp"]["k"], sp.k, rtol=1e-13, atol=0)
+    assert np.allclose(e["sp"]["S"], sp.S, rtol=1e-13, atol=0)
+    assert np.allclose(np.array(e["sp"]["S_err"], dtype=float), sp.stderr, rtol=1e-12, atol=0, equal_nan=True)
+    P = np.mean([st.pressure(p) for p in packings])
+    assert np.allclose(e["sp"]["S_over_P2"], sp.S / P**2, rtol=1e-13, atol=0)
+    vp = st.pressure_variance(packings, a["radii"], "fourier")
+    assert np.allclose(e["vp"]["V"], vp.V, rtol=1e-9, atol=0)  # box pressure exact, the NUFFT's k = 0 to 1e-10
+    assert np.allclose(e["vp"]["V_err"], vp.stderr, rtol=1e-8, atol=0)
+    eta = st.fit_eta(vp, tuple(a["eta_range"]))
+    assert e["eta_error_kind"] == "jackknife" == eta.error_kind
+    assert e["eta"] == pytest.approx(eta.value, rel=1e-8)
+    assert e["eta_err"] == pytest.approx(eta.err, rel=1e-6)
+    nu = st.fit_nu(sp, tuple(a["nu_range"]))
+    assert e["nu"] == pytest.approx(nu.value, rel=1e-12)
+    # ν's jackknife: the same weighted fit of every leave-one-out ensemble, spectra recomputed on 3 packings
+    loo = np.array([-st.fit_exponent(sp.k, st.pressure_spectrum(packings[:s] + packings[s + 1:], **kw).S,
+                                     sp.stderr, tuple(a["nu_range"])).slope for s in range(4)])
+    assert e["nu_error_kind"] == "jackknife"
+    assert e["nu_err"] == pytest.approx(math.sqrt(3 / 4 * np.sum((loo - loo.mean()) ** 2)), rel=1e-10)
+
+
+def _close(a, b, path=""):
+    """Recursive equality; floats to 1e-12 relative (the numbers are recomputed, not copied)."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), f"{path}: keys {sorted(set(a) ^ set(b))}"
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), f"{path}: length {len(a)} != {len(b)}"
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, (int, float)):
+        assert b == pytest.approx(a, rel=1e-12, abs=0), path
+    else:
+        assert a == b, path
+
+
+def test_every_ensemble_number_in_docs_scaling_json_is_recomputed_from_its_sample_records():
+    data = scaling.load_records(RECORDS)
+    recorded = {k: e for k, e in data["entries"].items() if e["samples"]}
+    assert recorded, f"{RECORDS} holds no recorded sample"
+    for key, entry in recorded.items():
+        cell = scaling.CELLS[entry["cell"]]
+        assert key == scaling.entry_key(entry["cell"], entry["protocol"])
+        # the header is this campaign's: model constants, rung and the fixed analysis of its N
+        assert entry["n"] == cell["n"] and entry["rung"] == cell["rung"]
+        assert entry["model"]["mu"] == scaling.MODEL["mu"] and entry["model"]["gamma_n"] == scaling.MODEL["gamma_n"]
+        for name, value in scaling.RUNGS[cell["rung"]].items():
+            assert entry["compress"][name] == value, f"{key}: compress.{name}"
+        assert entry["dt"] == scaling.DT and entry["master_seed"] == scaling.MASTER_SEED
+        _close(scaling.analysis_parameters(entry["n"]), entry["analysis"], f"{key}.analysis")
+        assert [s["index"] for s in entry["samples"]] == sorted({s["index"] for s in entry["samples"]})
+        _close(entry["ensemble"], json.loads(json.dumps(scaling.ensemble_from_records(entry))), f"{key}.ensemble")
+
+
+def test_scaling_preset_refuses_unknown_cells_and_model_overrides(tmp_path):
+    with pytest.raises(JamstressError, match="cell = 'n401'"):
+        scaling.reproduce_scaling(tmp_path, cell="n401", quiet=True)
+    with pytest.raises(JamstressError, match="mu = 0.5"):
+        scaling.reproduce_scaling(tmp_path, overrides={"mu": 0.5}, quiet=True)
+    with pytest.raises(JamstressError, match="sample_range = '3:1'"):
+        scaling.reproduce_scaling(tmp_path, cell="n400-r3e-4", sample_range="3:1", quiet=True)
+    assert not (tmp_path / "runs").exists()
+
+
+def _fake_entry(cell, protocol, phi, rng, samples=4):
+    """A records entry with made-up per-sample numbers (S_P ∝ 1/k, V_P ∝ R⁻²) and its ensemble."""
+    c = scaling.CELLS[cell]
+    a = scaling.analysis_parameters(c["n"])
+    nb, R = len(a["k_edges"]) - 1, np.asarray(a["radii"])
+    kc = np.sqrt(np.array(a["k_edges"][:-1]) * np.array(a["k_edges"][1:]))
+    recs = []
+    for i in range(samples):
+        recs.append({"index": i, "pressure": 72.0 + rng.normal(0, 0.3), "relaxed": True,
+                     "packing_fraction": phi + rng.normal(0, 1e-3), "jamming_packing_fraction": phi - 0.02,
+                     "z": 3.7, "z_mechanical": 3.75 + rng.normal(0, 0.01), "md_steps": 1000, "wall_time_s": 1.0,
+                     "git_commit": "0" * 40, "sp": {"S": list(1e3 / kc * rng.lognormal(0, 0.2, nb)),
+                                                    "counts": [8] * nb, "k": list(kc)},
+                     "vp": {"within": list(300 / R**2 * rng.lognormal(0, 0.1, R.size)), "mean": 72.0}})
+    entry = {"cell": cell, "protocol": protocol, "n": c["n"], "rung": c["rung"], "analysis": a, "samples": recs}
+    entry["ensemble"] = json.loads(json.dumps(scaling.ensemble_from_records(entry)))
+    return entry
+
+
+def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp_path):
+    rng = np.random.default_rng(5)
+    entries = {}
+    for cell, phi_frictional in (("n400-r3e-4", 0.825), ("n400-r1e-4", 0.815), ("n1600-r3e-4", 0.824)):
+        for proto, phi in (("frictional", phi_frictional), ("frictionless-until-jamming", 0.854)):
+            entries[scaling.entry_key(cell, proto)] = _fake_entry(cell, proto, phi, rng)
+    records = tmp_path / "scaling.json"
+    scaling.save_records(records, {"version": scaling.RECORDS_VERSION, "entries": entries})
+    md = scaling.write_report(records).read_text()
+    rows = scaling.q1_comparison(scaling.load_records(records))
+    phi = {r["protocol"]: r["sigma"] for r in rows if r["quantity"] == "packing_fraction"}
+    assert phi["frictional"] > 5  # 0.010 apart with errors of 5e-4
+    assert abs(phi["frictionless-until-jamming"]) < 3
+    assert f"**{phi['frictional']:+.1f}**" in md
+    assert "frictional r3e-4 vs r1e-4: " in md and "N = 400, 1600" in md
+    assert (tmp_path / "figures" / "scaling_sp.png").stat().st_size > 0
+    assert (tmp_path / "figures" / "scaling_exponents.png").stat().st_size > 0
