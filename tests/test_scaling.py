@@ -142,3 +142,32 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert "frictional r3e-4 vs r1e-4: " in md and "N = 400, 1600" in md
     assert (tmp_path / "figures" / "scaling_sp.png").stat().st_size > 0
     assert (tmp_path / "figures" / "scaling_exponents.png").stat().st_size > 0
+
+
+# The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
+# When an engine change alters bits on purpose, re-record it (one command, then commit docs/scaling.*):
+#   jamstress reproduce --preset scaling --cell n400-r3e-4 --protocol frictional --sample-range 0:1 \
+#       --out /tmp/rerecord --records docs/scaling.json --rerecord
+RERUN = ("n400-r3e-4", "frictional", 0)
+
+
+def test_recorded_n400_sample_rerun_with_its_command_gives_its_phi_bit_for_bit(tmp_path):
+    import shlex
+    import subprocess
+    import sys
+
+    cell, protocol, index = RERUN
+    entry = scaling.load_records(RECORDS)["entries"][scaling.entry_key(cell, protocol)]
+    rec = next(s for s in entry["samples"] if s["index"] == index)
+    command = scaling.cell_command(cell, str(tmp_path), protocol, (index, index + 1))
+    src = Path(scaling.__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-m", "jamstress.cli", *shlex.split(command)[1:]], capture_output=True,
+                          text=True, env={**__import__("os").environ, "PYTHONPATH": str(src)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    new = next(s for s in scaling.load_records(tmp_path / "scaling.json")["entries"][
+        scaling.entry_key(cell, protocol)]["samples"] if s["index"] == index)
+    how = (f"{cell}/{protocol}/{index:03d}, recorded by commit {rec['git_commit'][:10]}, rerun with `{command}`; "
+           "if the engine changed bits on purpose, re-record it (see RERUN above)")
+    assert new["md_steps"] == rec["md_steps"], how
+    assert new["packing_fraction"] == rec["packing_fraction"], how  # bit for bit: JSON keeps every float exactly
+    assert new["pressure"] == rec["pressure"] and new["z_mechanical"] == rec["z_mechanical"], how

@@ -263,6 +263,8 @@ def reproduce(
     records: Optional[Path] = typer.Option(None, help="scaling: records file to update [OUT/scaling.json]"),
     commit: bool = typer.Option(False, help="scaling: git-commit the records file after every recorded sample"),
     record_only: bool = typer.Option(False, help="scaling: only record finished samples and write the report"),
+    rerecord: bool = typer.Option(False, help="scaling: run --cell/--protocol/--sample-range afresh into OUT and "
+                                  "replace their records in --records"),
 ):
     """The paper's result in one command: both protocols, analysis, figures 1–6 and a report.
     ``--preset scaling``: the scaling campaign (jamstress.scaling), one worker, records per sample."""
@@ -272,7 +274,8 @@ def reproduce(
         from .scaling import reproduce_scaling
 
         reproduce_scaling(out, records=records, cell=cell, protocol=protocol, sample_range=sample_range,
-                          samples=samples, commit=commit, record_only=record_only, quiet=quiet,
+                          samples=samples, commit=commit, record_only=record_only, rerecord_samples=rerecord,
+                          quiet=quiet,
                           overrides={"n": n, "mu": mu, "kn": kn, "gamma_n": gamma_n, "dt": dt, "workers": workers,
                                      "scheduler": scheduler, "backend": None if backend == "numba" else backend,
                                      "master_seed": None if master_seed == 1 else master_seed})

@@ -467,10 +467,45 @@ def _record_logged(out: Path, records, cell: str, commit: bool, log) -> None:
         log(f"recorded {', '.join(new)}")
 
 
+def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, int], commit: bool = False,
+             log=None) -> list[str]:
+    """Run samples ``sample_range`` of one cell and protocol afresh into ``out`` and replace their records in
+    ``records`` (after an engine change that alters bits on purpose); other samples keep their records."""
+    if protocol not in PROTOCOL_NAMES:
+        raise fail("protocol", protocol, f"--rerecord needs one of {', '.join(PROTOCOL_NAMES)}")
+    data = load_records(records)
+    key = entry_key(cell, protocol)
+    if key not in data["entries"]:
+        raise fail("cell", cell, f"{records} has no entry {key} to re-record; record it first")
+    out = Path(out)
+    for index in range(*sample_range):
+        old = out / "runs" / cell / protocol / f"sample_{index:03d}.h5"
+        if old.exists():
+            raise fail("out", str(out), f"already holds {old.name} of {key}; re-record into a fresh directory")
+    run_campaign(out, None, cell=cell, protocol=protocol, sample_range=sample_range, log=log)
+    entry = data["entries"][key]
+    done = []
+    for index in range(*sample_range):
+        path = out / "runs" / cell / protocol / f"sample_{index:03d}.h5"
+        rec = sample_record(path, entry["analysis"])
+        rec["file"] = str(path.resolve())
+        entry["samples"] = sorted([s for s in entry["samples"] if s["index"] != index] + [rec],
+                                  key=lambda r: r["index"])
+        done.append(f"{key}/{index:03d}")
+    entry["ensemble"] = ensemble_from_records(entry)
+    save_records(records, data)
+    md = write_report(records)
+    if commit:
+        commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                     _commit_message(records, done).replace(": record ", ": re-record ", 1))
+    return done
+
+
 def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_range=None, samples=None,
-                      commit=False, record_only=False, quiet=False, overrides=None) -> Path:
+                      commit=False, record_only=False, rerecord_samples=False, quiet=False, overrides=None) -> Path:
     """``jamstress reproduce --preset scaling``: run (or resume) the plan or one cell, record every finished
-    sample into ``records`` (default ``out/scaling.json``), then write the report from the records."""
+    sample into ``records`` (default ``out/scaling.json``), then write the report from the records.
+    ``rerecord_samples``: run ``cell``/``protocol``/``sample_range`` afresh and replace their records (``rerecord``)."""
     out = Path(out)
     fixed = {k: v for k, v in (overrides or {}).items() if v is not None}
     if fixed:
@@ -484,7 +519,13 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
         if not quiet:
             print(f"{time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime())} {text}", flush=True)
 
-    if record_only:
+    if rerecord_samples:
+        if cell is None or protocol is None or rng is None:
+            raise fail("rerecord", True, "needs --cell, --protocol and --sample-range")
+        _cell(cell)
+        done = rerecord(out, records, cell, protocol, rng, commit, log)
+        log(f"re-recorded {', '.join(done)}")
+    elif record_only:
         if cell is not None:
             _cell(cell)
         new = record(out / "runs", records, [cell] if cell else None, str(out))
