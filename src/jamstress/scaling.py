@@ -388,7 +388,7 @@ def record_and_commit(runs, records, cells=None, commit: bool = True, out_label:
     and, with ``commit``, git-commit records, report and figures."""
     new = record(runs, records, cells, out_label)
     if new:
-        md = write_report(records)
+        md = write_report(records, runs=runs)
         if commit:
             commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
                          _commit_message(records, new))
@@ -529,7 +529,7 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
         if cell is not None:
             _cell(cell)
         new = record(out / "runs", records, [cell] if cell else None, str(out))
-        md = write_report(records)
+        md = write_report(records, runs=out / "runs")
         log(f"recorded {', '.join(new) if new else 'nothing new'}; report {md}")
         if commit:
             commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
@@ -698,8 +698,31 @@ def write_figures(data: dict, figdir) -> list[Path]:
     return paths
 
 
-def write_report(records, md_path=None, figdir=None) -> Path:
-    """scaling.md (status, Q1 table and verdict, Q2 table and trend) and the two figures, from the records alone."""
+def running_samples(runs) -> list[dict]:
+    """Samples of the run directories under ``runs`` that are not finished: key, status and their last progress."""
+    from .ensemble import Manifest, sample_paths
+
+    out = []
+    for cell in CELLS:
+        celldir = Path(runs) / cell
+        if not (celldir / "manifest.json").exists():
+            continue
+        for s in Manifest(celldir).samples():
+            if s["status"] == "done":
+                continue
+            row = {"key": f"{cell}/{s['protocol']}/{s['index']:03d}", "status": s["status"]}
+            path = sample_paths(celldir, s["protocol"], s["index"])["progress"]
+            try:
+                row.update(json.loads(path.read_text()))
+            except (OSError, json.JSONDecodeError):
+                pass
+            out.append(row)
+    return out
+
+
+def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
+    """scaling.md (status, Q1 table and verdict, Q2 table and trend) and the two figures, from the records alone;
+    with ``runs`` (the campaign's run directories) also how far the unfinished samples have got."""
     records = Path(records)
     data = load_records(records)
     md_path = Path(md_path) if md_path is not None else records.with_suffix(".md")
@@ -726,6 +749,11 @@ def write_report(records, md_path=None, figdir=None) -> Path:
             relaxed = f"{e['ensemble']['relaxed_samples']}/{got}" if e else "–"
             L.append(f"| {cell} | {SHORT[proto]} | {r['strain_step']:g} | {r['max_relax_steps']:g} | {r['force_tol']:g} "
                      f"| {got} / {planned} | {relaxed} | {steps} | {commits} |")
+    live = [r for r in running_samples(runs) if "cycle" in r] if runs is not None else []
+    if live:
+        L += ["", f"Unfinished samples with progress (at {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}):", ""]
+        L += [f"- {r['key']}: cycle {r['cycle']}, φ {r['packing_fraction']:.4f}, P {r['pressure']:.3g} / "
+              f"{r['target_pressure']:g}, {r['phase']}, {r['elapsed'] / 60:.0f} min of wall time" for r in live]
     L += ["", "## Q1: does the finite-rate protocol converge to the paper's? (N = 400)", ""]
     for proto in PROTOCOL_NAMES:
         entries = [(r, data["entries"].get(entry_key(f"n400-{r}", proto))) for r in RUNGS]
