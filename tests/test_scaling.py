@@ -148,9 +148,12 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
 # When an engine change alters bits on purpose, re-record it (one command, then commit docs/scaling.*):
 #   jamstress reproduce --preset scaling --cell n400-r3e-4 --protocol frictional --sample-range 0:1 \
 #       --out /tmp/rerecord --records docs/scaling.json --rerecord
+# It reruns a whole compression (8.1e6 MD steps, about 2-7 min on one shared core), so it is a validation test:
+#   python -m pytest -m validation tests/test_scaling.py
 RERUN = ("n400-r3e-4", "frictional", 0)
 
 
+@pytest.mark.validation
 def test_recorded_n400_sample_rerun_with_its_command_gives_its_phi_bit_for_bit(tmp_path):
     import shlex
     import subprocess
@@ -171,3 +174,10 @@ def test_recorded_n400_sample_rerun_with_its_command_gives_its_phi_bit_for_bit(t
     assert new["md_steps"] == rec["md_steps"], how
     assert new["packing_fraction"] == rec["packing_fraction"], how  # bit for bit: JSON keeps every float exactly
     assert new["pressure"] == rec["pressure"] and new["z_mechanical"] == rec["z_mechanical"], how
+
+
+def test_difference_sigma_of_one_sample_against_an_ensemble_uses_the_ensemble_spread():
+    # an ensemble of 4 with standard error 0.1 has sample spread 0.2; one new sample's σ is 0.2·√(1 + 1/4)
+    assert scaling.difference_sigma(("x", 1.0, None), ("x", 0.0, 0.1), 1, 4) == pytest.approx(1 / (0.2 * math.sqrt(1.25)))
+    assert scaling.difference_sigma(("x", 1.0, 0.3), ("x", 0.0, 0.4), 4, 4) == pytest.approx(2.0)
+    assert scaling.difference_sigma(("x", 1.0, None), ("x", 0.0, None), 1, 1) is None

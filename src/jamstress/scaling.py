@@ -570,11 +570,23 @@ def q1_values(entry: dict) -> dict:
     return out
 
 
-def difference_sigma(a, b):
-    """(a − b)/√(σa² + σb²) of two (label, value, err) triples; None when either lacks an error."""
-    if None in (a[1], a[2], b[1], b[2]) or math.hypot(a[2], b[2]) == 0:
+def difference_sigma(a, b, n_a: int, n_b: int):
+    """(a − b)/σ of two (label, value, err) triples of ensembles of n_a and n_b samples; None without errors.
+
+    σ = √(σa² + σb²) when both have standard errors. When one side is a single sample (no error) and the
+    other has n ≥ 2, σ is the spread expected for one new sample of the other: sd·√(1 + 1/n), sd = err·√n
+    (it assumes both rungs have the same sample-to-sample spread)."""
+    if a[1] is None or b[1] is None:
         return None
-    return (a[1] - b[1]) / math.hypot(a[2], b[2])
+    if a[2] is not None and b[2] is not None:
+        s = math.hypot(a[2], b[2])
+    elif a[2] is None and n_a == 1 and b[2] is not None and n_b >= 2:
+        s = b[2] * math.sqrt(n_b) * math.sqrt(1 + 1 / n_b)
+    elif b[2] is None and n_b == 1 and a[2] is not None and n_a >= 2:
+        s = a[2] * math.sqrt(n_a) * math.sqrt(1 + 1 / n_a)
+    else:
+        return None
+    return (a[1] - b[1]) / s if s > 0 else None
 
 
 def _fmt(value, err, digits=4):
@@ -601,7 +613,10 @@ def q1_comparison(data: dict, n: int = 400) -> list[dict]:
             v = q1_values(entry)
             for q in Q1_QUANTITIES:
                 rows.append({"protocol": proto, "rung": rung, "reference": ref, "quantity": q, "label": v[q][0],
-                             "value": v[q][1:], "reference_value": rv[q][1:], "sigma": difference_sigma(v[q], rv[q])})
+                             "value": v[q][1:], "reference_value": rv[q][1:],
+                             "samples": (entry["ensemble"]["n_samples"], entries[ref]["ensemble"]["n_samples"]),
+                             "sigma": difference_sigma(v[q], rv[q], entry["ensemble"]["n_samples"],
+                                                       entries[ref]["ensemble"]["n_samples"])})
     return rows
 
 
@@ -769,7 +784,8 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
         L.append("")
     rows = q1_comparison(data)
     if rows:
-        L += ["Differences (rung − reference)/σ, σ the two standard errors combined; **bold**: beyond 2σ:", "",
+        L += ["Differences (rung − reference)/σ, σ the two standard errors combined (a single-sample side: σ is "
+              "the other's sample spread × √(1 + 1/n)); **bold**: beyond 2σ:", "",
               "| protocol | rung vs reference | " + " | ".join(q for q in Q1_QUANTITIES) + " |",
               "|---|---|" + "---|" * len(Q1_QUANTITIES)]
         pairs = sorted({(r["protocol"], r["rung"], r["reference"]) for r in rows}, key=lambda t: (t[0], t[1]))
