@@ -181,3 +181,44 @@ def test_difference_sigma_of_one_sample_against_an_ensemble_uses_the_ensemble_sp
     assert scaling.difference_sigma(("x", 1.0, None), ("x", 0.0, 0.1), 1, 4) == pytest.approx(1 / (0.2 * math.sqrt(1.25)))
     assert scaling.difference_sigma(("x", 1.0, 0.3), ("x", 0.0, 0.4), 4, 4) == pytest.approx(2.0)
     assert scaling.difference_sigma(("x", 1.0, None), ("x", 0.0, None), 1, 1) is None
+
+
+def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_path):
+    # a finished sample in the ensemble layout (a force-balanced random packing standing in for a compression)
+    from jamstress.ensemble import Manifest, sample_paths
+    from jamstress.h5 import save_packing
+
+    runs, cell = tmp_path / "runs", "n400-r3e-4"
+    manifest = Manifest(runs / cell)
+    for spec in scaling.cell_specs(cell, 2):
+        manifest.add(spec)
+    summary = {"packing_fraction": 0.82, "z": 3.6, "z_mechanical": 3.7, "md_steps": 123, "cycles": 4,
+               "wall_time_s": 5.0, "relaxed": True, "jamming": {"packing_fraction": 0.80}}
+    path = sample_paths(runs / cell, "frictional", 1)["file"]
+    path.parent.mkdir(parents=True)
+    packing = synthetic.balanced_contacts(400, 1.2, 7)
+    save_packing(path, packing, metadata={"compression": summary, "ensemble": {
+        "protocol": "frictional", "index": 1, "seed": 99, "master_seed": 1, "git_commit": "abc"}})
+    manifest.data["samples"]["frictional/001"].update(status="done")
+    manifest.save()
+    records = tmp_path / "scaling.json"
+    assert scaling.record(runs, records) == ["n400-r3e-4/frictional/001"]
+    assert scaling.record(runs, records) == []  # recorded once
+    data = scaling.load_records(records)
+    assert set(data["entries"]) == {"n400-r3e-4/frictional", "n400-r3e-4/frictionless-until-jamming"}
+    entry = data["entries"]["n400-r3e-4/frictional"]
+    (rec,) = entry["samples"]
+    assert (rec["index"], rec["seed"], rec["git_commit"], rec["md_steps"]) == (1, 99, "abc", 123)
+    assert rec["jamming_packing_fraction"] == 0.80 and rec["file"] == "n400-r3e-4/frictional/sample_001.h5"
+    assert rec["pressure"] == st.pressure(packing)
+    assert (entry["strain_step"], entry["max_relax_steps"], entry["force_tol"], entry["dt"]) == (3e-4, 20000, 1e-6, 1e-4)
+    assert entry["command"] == f"jamstress reproduce --preset scaling --cell n400-r3e-4 --out {tmp_path}"
+    assert entry["ensemble"]["packing_fraction"] == [0.82, None]
+    entry["compress"]["strain_step"] = 1e-3  # records made with other settings are not extended
+    scaling.save_records(records, data)
+    manifest.data["samples"]["frictional/000"].update(status="done")
+    save_packing(sample_paths(runs / cell, "frictional", 0)["file"], packing, metadata={"compression": summary,
+                 "ensemble": {"protocol": "frictional", "index": 0, "seed": 98, "master_seed": 1}})
+    manifest.save()
+    with pytest.raises(JamstressError, match="compress"):
+        scaling.record(runs, records)

@@ -309,7 +309,7 @@ def record(runs: Path, records, cells=None, out_label: str | None = None) -> lis
 
     runs = Path(runs)
     data = load_records(records)
-    label = out_label or str(runs)
+    label = out_label or str(runs.parent)  # runs is OUT/runs
     new = []
     for cell in (cells or [c for c in CELLS if (runs / c / "manifest.json").exists()]):
         celldir = runs / cell
@@ -324,9 +324,11 @@ def record(runs: Path, records, cells=None, out_label: str | None = None) -> lis
                 entry = {**header, "samples": []}
             else:
                 for field in ("model", "compress", "packing", "analysis", "master_seed"):
-                    if entry[field] != header[field]:
-                        raise fail(f"{records}: {key}.{field}", entry[field],
-                                   f"differs from this campaign's {header[field]}")
+                    old, now = entry[field], header[field]
+                    if isinstance(old, dict) and field != "analysis":  # a setting added since compares as absent
+                        old, now = ({k: d[k] for k in old.keys() & now.keys()} for d in (old, now))
+                    if old != now:
+                        raise fail(f"{records}: {key}.{field}", old, f"differs from this campaign's {now}")
             have = {s["index"] for s in entry["samples"]}
             done = sorted(manifest.samples(spec.protocol, "done"), key=lambda s: s["index"])
             added = False
