@@ -751,6 +751,15 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
          f"kn 2e5, target P 72, dilute start φ {START_PACKING_FRACTION}, master seed {MASTER_SEED} for both protocols "
          "(sample i of both starts from the same packing). Errors are standard errors over samples; ν and η errors "
          "are jackknife over samples (≥ 3 samples), else fit errors.", "",
+         "Run, resume and record (one worker; rerunning resumes: finished samples are kept, interrupted ones "
+         "continue from their checkpoints; a cell, protocol and sample range can be run alone):", "", "```bash",
+         "nice -n 19 jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --commit",
+         "jamstress reproduce --preset scaling --cell n400-r1e-4 --protocol frictional --sample-range 0:2 --out runs/scaling",
+         "jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --record-only --commit",
+         "```", "", "Plan (cell: samples per protocol, in this order): " +
+         ", ".join(f"{c}: {n}" for c, n in PLAN) + ". Rungs: " +
+         "; ".join(f"{r} = strain step {v['strain_step']:g}, relaxations capped at {v['max_relax_steps']:g} steps, "
+                   f"force tol {v['force_tol']:g}" for r, v in RUNGS.items()) + ".", "",
          "## Status", "", "| cell | protocol | strain step | relaxation cap | force tol | samples recorded / planned | "
          "relaxed | MD steps per sample | commits |", "|---|---|---|---|---|---|---|---|---|"]
     for cell in CELLS:
