@@ -687,7 +687,8 @@ def write_figures(data: dict, figdir) -> list[Path]:
     ax.set_xlabel(r"wavenumber $k$ (1/length, reduced units)")
     ax.set_ylabel(r"$S_P(k)/\langle P\rangle^2$ (area)")
     ax.set_title("pressure spectrum by N (strain step 3e-4, cap 2e4)", fontsize=9)
-    ax.legend(fontsize=6, ncol=2)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
     paths = [figdir / "scaling_sp.png"]
     fig.savefig(paths[0], dpi=120)
@@ -706,7 +707,8 @@ def write_figures(data: dict, figdir) -> list[Path]:
         ax.set_xscale("log")
         ax.set_xlabel("N (disks)")
         ax.set_ylabel(label)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.suptitle("exponents vs N (jackknife errors; dotted: the paper at N = 16000)", fontsize=9)
     fig.tight_layout()
     paths.append(figdir / "scaling_exponents.png")
