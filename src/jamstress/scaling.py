@@ -1,0 +1,856 @@
+"""The scaling campaign (``jamstress reproduce --preset scaling``): protocol convergence at N = 400 (Q1)
+and the size ladder N = 1600 … 16000 (Q2), as resumable ensembles whose per-sample results are kept
+as data (``docs/scaling.json``), so that every ensemble number can be recomputed without the packings.
+
+A *cell* is one N and one protocol rung (strain step, relaxation cap, force tolerance), run for both
+protocols with the same master seed (sample i of both starts from the same dilute packing). Cells
+(``CELLS``) and the order and sample counts in which the campaign runs them (``PLAN``) are fixed
+here; ``run_campaign`` runs them one after another on the ensemble machinery
+(``jamstress.ensemble``: manifest, checkpoints, resumable samples), one ensemble directory per cell
+under ``runs/<cell>``. ``record`` reads every finished sample file of a cell and writes its record
+(one entry per cell and protocol) into the records file, atomically:
+
+- per entry: protocol, N, the model, the compress settings (strain step, relaxation cap, force
+  tolerance, dt …), the dilute start, master seed, the exact command, and the analysis parameters
+  that make per-sample contributions additive: fixed log k-bin edges and radii per N (from the
+  disks' area at φ 0.78 / 0.87, not from the samples), n_max, tol, ν and η fit ranges;
+- per sample: index, seed, φ, φ_J, P, Z, Z (non-rattlers), MD steps, cycles, wall time, relaxed
+  flag, the jamstress git commit that produced it, its S_P shell mean, mode count and mean |k|
+  per k-bin (``sp``), and its within-sample variance of the circle-averaged pressure per radius
+  together with its box pressure (``vp``: V_P's contribution is within + (P_s − ⟨P⟩)²);
+- ``ensemble``: computed from the sample records alone by ``ensemble_from_records`` (S_P and V_P
+  with errors over samples, S_P/⟨P⟩², ν and η with jackknife errors over samples when there are
+  ≥ 3, means ± standard errors of φ, φ_J, Z, P, MD steps).
+
+Analysis conventions are those of ``jamstress.analysis.analyze`` (16 log bins, n_max 64, tol
+1e-10, Fourier V_P, ν over k ≤ 2π/(4 d̄), η over 2 d̄ ≤ R ≤ L/4), except that bin edges and radii are
+fixed per N instead of taken from the ensemble's boxes. ``write_report`` turns the records alone
+into ``scaling.md`` and the two figures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import JamstressError, fail
+
+RECORDS_VERSION = 1
+PROTOCOL_NAMES = ("frictional", "frictionless-until-jamming")
+MASTER_SEED = 1
+START_PACKING_FRACTION = 0.5
+# the calibrated model of docs/calibration.md (kn and the rest at the library defaults)
+MODEL = {"mu": 1.0, "gamma_n": 5e4}
+DT = 1e-4
+# protocol rungs: the quick preset's finite-rate protocol, an intermediate one, the paper's
+RUNGS = {
+    "r3e-4": {"strain_step": 3e-4, "max_relax_steps": 20_000, "force_tol": 1e-6,
+              "final_relax_steps": 2_000_000, "jamming_requires_relaxed": False},
+    "r1e-4": {"strain_step": 1e-4, "max_relax_steps": 200_000, "force_tol": 1e-6,
+              "final_relax_steps": 2_000_000, "jamming_requires_relaxed": False},
+    "paper": {"strain_step": 2e-5, "max_relax_steps": 2_000_000, "force_tol": 1e-7,
+              "final_relax_steps": None, "jamming_requires_relaxed": True},
+}
+CELLS = {f"n{n}-{rung}": {"n": n, "rung": rung, "question": "Q1" if n <= 800 else "Q2"}
+         for n, rungs in ((400, RUNGS), (800, RUNGS), (1600, ("r3e-4",)), (3200, ("r3e-4",)),
+                          (6400, ("r3e-4",)), (16000, ("r3e-4",)))
+         for rung in rungs}
+# the campaign's order: (cell, samples per protocol); a cell listed twice grows on its second visit
+PLAN = [("n400-r3e-4", 4), ("n400-r1e-4", 4), ("n400-paper", 2), ("n1600-r3e-4", 8), ("n3200-r3e-4", 8),
+        ("n6400-r3e-4", 8), ("n16000-r3e-4", 2), ("n400-r3e-4", 8), ("n400-r1e-4", 8)]
+ANALYSIS = {"n_bins": 16, "n_max": 64, "tol": 1e-10, "n_radii": 8, "phi_low": 0.78, "phi_high": 0.87}
+RADII = (0.35, 0.49)  # the dilute start's two radii, half of each (PackingConfig defaults)
+
+
+def _cell(cell: str) -> dict:
+    if cell not in CELLS:
+        raise fail("cell", cell, f"expected one of {', '.join(CELLS)}")
+    return CELLS[cell]
+
+
+def cell_command(cell: str, out: str = "runs/scaling", protocol: str | None = None,
+                 sample_range: tuple[int, int] | None = None) -> str:
+    """The command that runs (or resumes) ``cell`` (or one protocol and sample range of it)."""
+    cmd = f"jamstress reproduce --preset scaling --cell {cell} --out {out}"
+    if protocol is not None:
+        cmd += f" --protocol {protocol}"
+    if sample_range is not None:
+        cmd += f" --sample-range {sample_range[0]}:{sample_range[1]}"
+    return cmd
+
+
+def cell_specs(cell: str, samples: int, threads: int = 1, checkpoint_interval: float = 300.0) -> list:
+    """EnsembleSpecs (one per protocol) of ``cell`` with ``samples`` samples each."""
+    from .ensemble import ensemble_spec
+
+    c = _cell(cell)
+    compress = {**RUNGS[c["rung"]], "dt": DT, "target_pressure": 72.0}
+    return [ensemble_spec(samples=samples, master_seed=MASTER_SEED, threads=threads,
+                          checkpoint_interval=checkpoint_interval,
+                          packing={"n": c["n"], "packing_fraction": START_PACKING_FRACTION},
+                          model=MODEL, compress={**compress, "protocol": proto})
+            for proto in PROTOCOL_NAMES]
+
+
+def analysis_parameters(n: int) -> dict:
+    """Fixed k-bin edges, radii and fit ranges for N disks (the campaign's bidisperse 50:50 start).
+
+    L_low/L_high: box sides at φ 0.87 / 0.78. Edges: 16 log bins from 2π/L_high to the largest complete
+    shell 2π n_max/L_low (as ``analyze``); radii: 8 from one mean diameter to L_low/4."""
+    a = ANALYSIS
+    counts = np.floor(np.array([0.5, 0.5]) * n + 0.5)
+    counts[-1] = n - counts[0]
+    area = math.pi * float(np.sum(counts * np.square(RADII)))
+    dbar = 2.0 * float(np.sum(counts * RADII)) / n
+    l_small, l_big = math.sqrt(area / a["phi_high"]), math.sqrt(area / a["phi_low"])
+    k_lo, k_hi = 2 * math.pi / l_big, 2 * math.pi * a["n_max"] / l_small
+    edges = np.geomspace(k_lo * (1 - 1e-9), k_hi * (1 + 1e-9), a["n_bins"] + 1)
+    return {"n_bins": a["n_bins"], "n_max": a["n_max"], "tol": a["tol"], "k_range": [k_lo, k_hi],
+            "k_edges": [float(e) for e in edges],
+            "radii": [float(r) for r in np.geomspace(dbar, l_small / 4, a["n_radii"])],
+            "variance_method": "fourier", "nu_range": [0.0, 2 * math.pi / (4 * dbar)],
+            "eta_range": [2 * dbar, l_small / 4], "mean_diameter": dbar}
+
+
+# ---------------------------------------------------------------------------- per-sample records
+def sample_contributions(packing, analysis: dict) -> dict:
+    """One packing's additive parts of the ensemble S_P and V_P on the fixed bins and radii of ``analysis``.
+
+    sp: S (shell mean of A|P_k|², None where the bin has no mode), counts (modes, ±k both), k (their
+    mean |k|), one entry per k-bin; vp: within (⟨(X − ⟨X⟩_s)²⟩ over the circles of this sample, per
+    radius) and mean (its box pressure, the k = 0 term)."""
+    from . import stress as st
+
+    sp = st.pressure_spectrum(packing, n_bins=analysis["n_bins"], n_max=analysis["n_max"], tol=analysis["tol"],
+                              k_range=tuple(analysis["k_range"]))
+    edges = np.asarray(analysis["k_edges"])
+    nb = edges.size - 1
+    S, counts, kmean = [None] * nb, [0] * nb, [None] * nb
+    for k, s, c in zip(sp.k, sp.S, sp.counts):
+        b = int(np.clip(np.searchsorted(edges, k, side="right") - 1, 0, nb - 1))
+        S[b], counts[b], kmean[b] = float(s), int(c), float(k)
+    vp = st.pressure_variance(packing, analysis["radii"], analysis["variance_method"])
+    return {"sp": {"S": S, "counts": counts, "k": kmean},
+            "vp": {"within": [float(v) for v in vp.contributions[0]], "mean": float(st.pressure(packing))}}
+
+
+def sample_record(path, analysis: dict) -> dict:
+    """The record of one finished sample file: its summary numbers and ``sample_contributions``."""
+    from .packing import Packing
+
+    pk = Packing.load(path)
+    summary = pk.metadata.get("compression", {})
+    ens = pk.metadata.get("ensemble", {})
+    if not summary or not ens:
+        raise JamstressError(f"{path}: not an ensemble sample (no compression/ensemble metadata)")
+    parts = sample_contributions(pk, analysis)
+    jam = summary.get("jamming") or {}
+    return {"index": int(ens["index"]), "seed": int(ens["seed"]), "file": str(path),
+            "git_commit": ens.get("git_commit", "unknown"),
+            "packing_fraction": float(summary["packing_fraction"]),
+            "jamming_packing_fraction": None if jam.get("packing_fraction") is None else float(jam["packing_fraction"]),
+            "pressure": parts["vp"]["mean"], "z": float(summary["z"]), "z_mechanical": float(summary["z_mechanical"]),
+            "md_steps": int(summary["md_steps"]), "cycles": int(summary["cycles"]),
+            "wall_time_s": float(summary["wall_time_s"]), "relaxed": bool(summary["relaxed"]), **parts}
+
+
+# ---------------------------------------------------------------------------- ensemble numbers
+def _mean_err(values) -> list:
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    if v.size == 0:
+        return [None, None]
+    return [float(v.mean()), float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else None]
+
+
+def _nan_to_none(a) -> list:
+    return [None if not np.isfinite(x) else float(x) for x in np.asarray(a, dtype=float)]
+
+
+def _spectrum_arrays(samples: list, nb: int):
+    S = np.array([[np.nan if x is None else x for x in s["sp"]["S"]] for s in samples], dtype=float).reshape(-1, nb)
+    C = np.array([s["sp"]["counts"] for s in samples], dtype=float).reshape(-1, nb)
+    K = np.array([[0.0 if x is None else x for x in s["sp"]["k"]] for s in samples], dtype=float).reshape(-1, nb)
+    return S, C, K
+
+
+def _shell_mean(S: np.ndarray):
+    """Mean over samples with modes in the bin and its standard error (ddof 1), as ``pressure_spectrum``."""
+    fin = np.isfinite(S)
+    nvalid = fin.sum(axis=0)
+    mean = np.where(nvalid > 0, np.where(fin, S, 0.0).sum(axis=0) / np.maximum(nvalid, 1), np.nan)
+    err = np.full(S.shape[1], np.nan)
+    for b in range(S.shape[1]):
+        if nvalid[b] >= 2:
+            err[b] = np.std(S[fin[:, b], b], ddof=1) / math.sqrt(nvalid[b])
+    return mean, err
+
+
+def _jackknife(values: np.ndarray) -> float:
+    s = values.size
+    return float(math.sqrt((s - 1) / s * np.sum((values - values.mean()) ** 2)))
+
+
+def ensemble_from_records(entry: dict) -> dict:
+    """Every ensemble number of one cell entry, from its sample records and analysis parameters alone."""
+    from . import stress as st
+
+    samples = sorted(entry["samples"], key=lambda s: s["index"])
+    a = entry["analysis"]
+    nb = len(a["k_edges"]) - 1
+    out = {"n_samples": len(samples), "indices": [s["index"] for s in samples],
+           "relaxed_samples": sum(1 for s in samples if s["relaxed"])}
+    for name in ("packing_fraction", "jamming_packing_fraction", "pressure", "z", "z_mechanical", "md_steps",
+                 "wall_time_s"):
+        out[name] = _mean_err([s[name] for s in samples])
+    if not samples:
+        return out
+    P = np.array([s["pressure"] for s in samples])
+    P2 = float(P.mean()) ** 2
+    # S_P: per-sample shell means, averaged with equal weight per sample
+    S, C, K = _spectrum_arrays(samples, nb)
+    mean, err = _shell_mean(S)
+    counts = C.sum(axis=0)
+    keep = counts > 0
+    kbar = (K * C).sum(axis=0) / np.maximum(counts, 1)
+    k, Sk, Se = kbar[keep], mean[keep], err[keep]
+    out["sp"] = {"k": _nan_to_none(k), "k_lo": _nan_to_none(np.asarray(a["k_edges"][:-1])[keep]),
+                 "k_hi": _nan_to_none(np.asarray(a["k_edges"][1:])[keep]), "counts": [int(c) for c in counts[keep]],
+                 "S": _nan_to_none(Sk), "S_err": _nan_to_none(Se), "S_over_P2": _nan_to_none(Sk / P2),
+                 "S_over_P2_err": _nan_to_none(Se / P2)}
+    # ν: fit of the ensemble S_P; error: jackknife over samples (>= 3), else the fit's
+    yerr = Se if np.any(np.isfinite(Se)) else None
+    out["nu"] = out["nu_err"] = None
+    out["nu_error_kind"] = ""
+    try:
+        f = st.fit_exponent(k, Sk, yerr, tuple(a["nu_range"]))
+        out["nu"], out["nu_err"], out["nu_error_kind"] = -f.slope, f.slope_err, "fit"
+        if len(samples) >= 3:
+            loo = []
+            for s in range(len(samples)):
+                m, _ = _shell_mean(np.delete(S, s, axis=0))
+                loo.append(-st.fit_exponent(k, m[keep], yerr, tuple(a["nu_range"])).slope)
+            out["nu_err"], out["nu_error_kind"] = _jackknife(np.array(loo)), "jackknife"
+    except JamstressError as exc:
+        out["nu_note"] = str(exc)
+    # V_P: within-sample variances plus the sample-to-sample spread of the box pressure
+    R = np.asarray(a["radii"])
+    within = np.array([s["vp"]["within"] for s in samples], dtype=float).reshape(-1, R.size)
+    x0 = np.array([s["vp"]["mean"] for s in samples])
+    offsets = np.repeat((x0 - x0.mean())[:, None], R.size, axis=1)
+    contrib = within + offsets**2
+    V = contrib.mean(axis=0)
+    Ve = contrib.std(axis=0, ddof=1) / math.sqrt(len(samples)) if len(samples) >= 2 else np.full(R.size, np.nan)
+    out["vp"] = {"R": _nan_to_none(R), "V": _nan_to_none(V), "V_err": _nan_to_none(Ve),
+                 "V_over_P2": _nan_to_none(V / P2), "V_over_P2_err": _nan_to_none(Ve / P2)}
+    out["eta"] = out["eta_err"] = None
+    out["eta_error_kind"] = ""
+    if len(samples) >= 2:
+        var = st.Variance(R=R, V=V, stderr=Ve, truncation=np.zeros(R.size), n_samples=len(samples),
+                          method=a["variance_method"], error_kind="samples", quantity="pressure",
+                          contributions=contrib, offsets=offsets)
+        try:
+            e = st.fit_eta(var, tuple(a["eta_range"]))
+            out["eta"], out["eta_err"], out["eta_error_kind"] = e.value, e.err, e.error_kind
+        except JamstressError as exc:
+            out["eta_note"] = str(exc)
+    return out
+
+
+# ---------------------------------------------------------------------------- the records file
+def load_records(path) -> dict:
+    path = Path(path)
+    if not path.exists():
+        return {"version": RECORDS_VERSION, "entries": {}}
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise JamstressError(f"{path}: not valid JSON ({exc})") from None
+    if data.get("version") != RECORDS_VERSION:
+        raise fail(f"{path}: version", data.get("version"), f"expected {RECORDS_VERSION}")
+    return data
+
+
+def save_records(path, data: dict) -> None:
+    """Write the records atomically (temp file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+def entry_key(cell: str, protocol: str) -> str:
+    return f"{cell}/{protocol}"
+
+
+def _entry_header(cell: str, spec, out: str) -> dict:
+    c = _cell(cell)
+    compress = spec.compress.model_dump(mode="json")
+    compress.pop("seed")
+    return {"cell": cell, "question": c["question"], "protocol": spec.protocol, "n": c["n"], "rung": c["rung"],
+            "strain_step": compress["strain_step"], "max_relax_steps": compress["max_relax_steps"],
+            "force_tol": compress["force_tol"], "dt": compress["dt"], "master_seed": spec.master_seed,
+            "model": spec.model.model_dump(mode="json"), "compress": compress,
+            "packing": {k: v for k, v in spec.packing.model_dump(mode="json").items() if k != "seed"},
+            "command": cell_command(cell, out), "analysis": analysis_parameters(c["n"])}
+
+
+def record(runs: Path, records, cells=None, out_label: str | None = None) -> list[str]:
+    """Record every finished, not yet recorded sample of ``cells`` (default: every cell with a run
+    directory under ``runs``) into the records file; returns the keys of the new samples."""
+    from .ensemble import Manifest
+
+    runs = Path(runs)
+    data = load_records(records)
+    label = out_label or str(runs.parent)  # runs is OUT/runs
+    new = []
+    for cell in (cells or [c for c in CELLS if (runs / c / "manifest.json").exists()]):
+        celldir = runs / cell
+        if not (celldir / "manifest.json").exists():
+            continue
+        manifest = Manifest(celldir)
+        for spec in cell_specs(cell, 1):
+            key = entry_key(cell, spec.protocol)
+            header = _entry_header(cell, spec, label)
+            entry = data["entries"].get(key)
+            if entry is None:
+                entry = {**header, "samples": []}
+            else:
+                for field in ("model", "compress", "packing", "analysis", "master_seed"):
+                    old, now = entry[field], header[field]
+                    if isinstance(old, dict) and field != "analysis":  # a setting added since compares as absent
+                        old, now = ({k: d[k] for k in old.keys() & now.keys()} for d in (old, now))
+                    if old != now:
+                        raise fail(f"{records}: {key}.{field}", old, f"differs from this campaign's {now}")
+            have = {s["index"] for s in entry["samples"]}
+            done = sorted(manifest.samples(spec.protocol, "done"), key=lambda s: s["index"])
+            added = False
+            for s in done:
+                if s["index"] in have:
+                    continue
+                rec = sample_record(celldir / s["file"], header["analysis"])
+                rec["file"] = str(Path(cell) / s["file"])  # relative to the runs directory (not in git)
+                entry["samples"].append(rec)
+                new.append(f"{key}/{s['index']:03d}")
+                added = True
+            if added or key not in data["entries"]:
+                entry["samples"].sort(key=lambda r: r["index"])
+                entry["ensemble"] = ensemble_from_records(entry)
+                data["entries"][key] = entry
+    if new or not Path(records).exists():
+        save_records(records, data)
+    return new
+
+
+def commit_paths(records, others, message: str, retries: int = 10) -> bool:
+    """``git add`` + ``git commit -- <records and others>`` in the records file's repository (only these files
+    are committed; other staged changes stay staged). Retries while another git holds the index lock."""
+    records = Path(records).resolve()
+    repo = records.parent
+    names = [str(Path(p).resolve()) for p in (records, *others)]
+    for attempt in range(retries):
+        add = subprocess.run(["git", "-C", str(repo), "add", "--", *names], capture_output=True, text=True)
+        if add.returncode == 0:
+            done = subprocess.run(["git", "-C", str(repo), "commit", "-q", "-m", message, "--", *names],
+                                  capture_output=True, text=True)
+            if done.returncode == 0:
+                return True
+            if "nothing to commit" in done.stdout + done.stderr or "no changes added" in done.stdout:
+                return False
+            err = done.stderr
+        else:
+            err = add.stderr
+        if "index.lock" not in err:
+            raise JamstressError(f"git commit of {records} failed: {err.strip()}")
+        time.sleep(3.0 * (attempt + 1))
+    raise JamstressError(f"git commit of {records}: the index stayed locked")
+
+
+def _commit_message(records, new: list[str]) -> str:
+    data = load_records(records)
+    lines = []
+    for key in new:
+        entry_key_, idx = key.rsplit("/", 1)
+        rec = next(s for s in data["entries"][entry_key_]["samples"] if s["index"] == int(idx))
+        lines.append(f"{key}: φ {rec['packing_fraction']:.6f}, φ_J {rec['jamming_packing_fraction']}, "
+                     f"Z {rec['z_mechanical']:.3f}, {rec['md_steps']} steps, {rec['wall_time_s']:.0f} s, "
+                     f"relaxed {rec['relaxed']}, commit {rec['git_commit'][:10]}")
+    return "docs/scaling.json: record " + ", ".join(new) + "\n\n" + "\n".join(lines)
+
+
+def record_and_commit(runs, records, cells=None, commit: bool = True, out_label: str | None = None) -> list[str]:
+    """``record``; when there are new samples, regenerate the report next to the records (``write_report``)
+    and, with ``commit``, git-commit records, report and figures."""
+    new = record(runs, records, cells, out_label)
+    if new:
+        md = write_report(records, runs=runs)
+        if commit:
+            commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                         _commit_message(records, new))
+    return new
+
+
+# ---------------------------------------------------------------------------- running
+def parse_range(text: str | None) -> tuple[int, int] | None:
+    """'a:b' -> (a, b), samples a..b-1."""
+    if text is None:
+        return None
+    try:
+        a, b = (int(x) for x in text.split(":"))
+    except ValueError:
+        raise fail("sample_range", text, "expected first:end, e.g. 0:4") from None
+    if not 0 <= a < b:
+        raise fail("sample_range", text, "expected 0 <= first < end")
+    return a, b
+
+
+def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | None = None,
+                 sample_range: tuple[int, int] | None = None, samples: int | None = None, commit: bool = False,
+                 threads: int = 1, checkpoint_interval: float = 300.0, log: Callable[[str], None] | None = None,
+                 progress: Callable[[dict], None] | None = None) -> None:
+    """Run the campaign's PLAN (or one ``cell``; optionally one ``protocol`` and ``sample_range``) into
+    ``out/runs/<cell>`` with one worker; after every finished sample record it into ``records``
+    (and ``commit`` it). Resumable: rerunning continues where it stopped."""
+    from .ensemble import run_ensembles
+
+    out = Path(out)
+    if protocol is not None and protocol not in PROTOCOL_NAMES:
+        raise fail("protocol", protocol, f"expected one of {', '.join(PROTOCOL_NAMES)}")
+    if cell is None:
+        if sample_range is not None or samples is not None or protocol is not None:
+            raise fail("cell", None, "--protocol, --samples and --sample-range need --cell")
+        plan = [(c, (0, n)) for c, n in PLAN]
+    else:
+        _cell(cell)
+        plan = [(cell, sample_range or (0, samples or dict(PLAN).get(cell, 2)))]
+    for c, (first, end) in plan:
+        specs = [s for s in cell_specs(c, end, threads, checkpoint_interval)
+                 if protocol is None or s.protocol == protocol]
+        state = {"done": None, "t": 0.0}
+
+        def on_progress(st, c=c):
+            if records is not None and st["done"] != state["done"]:
+                if state["done"] is not None:
+                    _record_logged(out, records, c, commit, log)
+                state["done"] = st["done"]
+            if log and time.time() - state["t"] >= 60:
+                state["t"] = time.time()
+                eta = st["eta_s"]
+                live = "; ".join(f"{r['key']} cycle {r.get('cycle', '?')} φ {r.get('packing_fraction', float('nan')):.4f} "
+                                 f"P {r.get('pressure', float('nan')):.3g} {r.get('phase', '')} "
+                                 f"{r.get('elapsed', 0.0):.0f} s" for r in st["running"])
+                log(f"{c}: {st['done']}/{st['total']} done, eta {'?' if eta is None else f'{eta / 60:.0f} min'}; {live}")
+            if progress:
+                progress(st)
+
+        if log:
+            log(f"{c}: samples {first}..{end - 1} of {', '.join(s.protocol for s in specs)}")
+        run_ensembles(specs, out / "runs" / c, workers=1, progress=on_progress, first=first)
+        if records is not None:
+            _record_logged(out, records, c, commit, log)
+
+
+def _record_logged(out: Path, records, cell: str, commit: bool, log) -> None:
+    """record_and_commit while samples run: a failure is logged (the samples go on; record later)."""
+    try:
+        new = record_and_commit(out / "runs", records, [cell], commit, str(out))
+    except Exception as exc:  # noqa: BLE001 - never stop a running campaign for its bookkeeping
+        if log:
+            log(f"recording failed ({type(exc).__name__}: {exc}); run --record-only later")
+        return
+    if new and log:
+        log(f"recorded {', '.join(new)}")
+
+
+def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, int], commit: bool = False,
+             log=None) -> list[str]:
+    """Run samples ``sample_range`` of one cell and protocol afresh into ``out`` and replace their records in
+    ``records`` (after an engine change that alters bits on purpose); other samples keep their records."""
+    if protocol not in PROTOCOL_NAMES:
+        raise fail("protocol", protocol, f"--rerecord needs one of {', '.join(PROTOCOL_NAMES)}")
+    data = load_records(records)
+    key = entry_key(cell, protocol)
+    if key not in data["entries"]:
+        raise fail("cell", cell, f"{records} has no entry {key} to re-record; record it first")
+    out = Path(out)
+    for index in range(*sample_range):
+        old = out / "runs" / cell / protocol / f"sample_{index:03d}.h5"
+        if old.exists():
+            raise fail("out", str(out), f"already holds {old.name} of {key}; re-record into a fresh directory")
+    run_campaign(out, None, cell=cell, protocol=protocol, sample_range=sample_range, log=log)
+    entry = data["entries"][key]
+    done = []
+    for index in range(*sample_range):
+        path = out / "runs" / cell / protocol / f"sample_{index:03d}.h5"
+        rec = sample_record(path, entry["analysis"])
+        rec["file"] = str(path.resolve())
+        entry["samples"] = sorted([s for s in entry["samples"] if s["index"] != index] + [rec],
+                                  key=lambda r: r["index"])
+        done.append(f"{key}/{index:03d}")
+    entry["ensemble"] = ensemble_from_records(entry)
+    save_records(records, data)
+    md = write_report(records)
+    if commit:
+        commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                     _commit_message(records, done).replace(": record ", ": re-record ", 1))
+    return done
+
+
+def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_range=None, samples=None,
+                      commit=False, record_only=False, rerecord_samples=False, quiet=False, overrides=None) -> Path:
+    """``jamstress reproduce --preset scaling``: run (or resume) the plan or one cell, record every finished
+    sample into ``records`` (default ``out/scaling.json``), then write the report from the records.
+    ``rerecord_samples``: run ``cell``/``protocol``/``sample_range`` afresh and replace their records (``rerecord``)."""
+    out = Path(out)
+    fixed = {k: v for k, v in (overrides or {}).items() if v is not None}
+    if fixed:
+        name = next(iter(fixed))
+        raise fail(name.replace("_", "-"), fixed[name], "the scaling preset fixes the model, N per cell and one "
+                   "CPU worker (docs/scaling.md); choose a --cell instead")
+    records = Path(records) if records is not None else out / "scaling.json"
+    rng = parse_range(sample_range)
+
+    def log(text):
+        if not quiet:
+            print(f"{time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime())} {text}", flush=True)
+
+    if rerecord_samples:
+        if cell is None or protocol is None or rng is None:
+            raise fail("rerecord", True, "needs --cell, --protocol and --sample-range")
+        _cell(cell)
+        done = rerecord(out, records, cell, protocol, rng, commit, log)
+        log(f"re-recorded {', '.join(done)}")
+    elif record_only:
+        if cell is not None:
+            _cell(cell)
+        new = record(out / "runs", records, [cell] if cell else None, str(out))
+        md = write_report(records, runs=out / "runs")
+        log(f"recorded {', '.join(new) if new else 'nothing new'}; report {md}")
+        if commit:
+            commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                         _commit_message(records, new) if new else "docs/scaling.md: report regenerated from the records")
+    else:
+        record_and_commit(out / "runs", records, [cell] if cell else None, commit, str(out))
+        run_campaign(out, records, cell=cell, protocol=protocol, sample_range=rng, samples=samples, commit=commit,
+                     log=log)
+    return records
+
+
+# ---------------------------------------------------------------------------- the report (from the records alone)
+Q1_RADII = (0, 4, 7)  # indices into the radii of an N: one diameter, the middle, L/4
+Q1_QUANTITIES = ("packing_fraction", "jamming_packing_fraction", "z_mechanical", "sp0", "sp1", "sp2",
+                 "vp0", "vp1", "vp2")
+PAPER = {"frictional": {"nu": 1.0, "eta": 1.0}, "frictionless-until-jamming": {"nu": 0.0, "eta": 2.0}}
+SHORT = {"frictional": "frictional", "frictionless-until-jamming": "frictionless until jamming"}
+
+
+def q1_values(entry: dict) -> dict:
+    """The Q1 comparison quantities of one entry: name -> (label, value, error)."""
+    e = entry["ensemble"]
+    out = {"packing_fraction": ("φ", *e["packing_fraction"]),
+           "jamming_packing_fraction": ("φ_J", *e["jamming_packing_fraction"]),
+           "z_mechanical": ("Z (non-rattlers)", *e["z_mechanical"])}
+    sp = e.get("sp")
+    for i in range(3):
+        if sp is not None and i < len(sp["k"]):
+            out[f"sp{i}"] = (f"S_P/⟨P⟩² at k = {sp['k'][i]:.3g}", sp["S_over_P2"][i], sp["S_over_P2_err"][i])
+        else:
+            out[f"sp{i}"] = (f"S_P/⟨P⟩², bin {i}", None, None)
+    vp = e.get("vp")
+    for i, r in enumerate(Q1_RADII):
+        if vp is not None:
+            out[f"vp{i}"] = (f"V_P at R = {vp['R'][r]:.3g}", vp["V"][r], vp["V_err"][r])
+        else:
+            out[f"vp{i}"] = (f"V_P, radius {r}", None, None)
+    return out
+
+
+def difference_sigma(a, b, n_a: int, n_b: int):
+    """(a − b)/σ of two (label, value, err) triples of ensembles of n_a and n_b samples; None without errors.
+
+    σ = √(σa² + σb²) when both have standard errors. When one side is a single sample (no error) and the
+    other has n ≥ 2, σ is the spread expected for one new sample of the other: sd·√(1 + 1/n), sd = err·√n
+    (it assumes both rungs have the same sample-to-sample spread)."""
+    if a[1] is None or b[1] is None:
+        return None
+    if a[2] is not None and b[2] is not None:
+        s = math.hypot(a[2], b[2])
+    elif a[2] is None and n_a == 1 and b[2] is not None and n_b >= 2:
+        s = b[2] * math.sqrt(n_b) * math.sqrt(1 + 1 / n_b)
+    elif b[2] is None and n_b == 1 and a[2] is not None and n_a >= 2:
+        s = a[2] * math.sqrt(n_a) * math.sqrt(1 + 1 / n_a)
+    else:
+        return None
+    return (a[1] - b[1]) / s if s > 0 else None
+
+
+def _fmt(value, err, digits=4):
+    if value is None:
+        return "–"
+    if err is None:
+        return f"{value:.{digits}g}"
+    return f"{value:.{digits}g} ± {err:.2g}"
+
+
+def q1_comparison(data: dict, n: int = 400) -> list[dict]:
+    """Every rung against the finest rung present (the paper's when it exists), per protocol and quantity."""
+    rows = []
+    for proto in PROTOCOL_NAMES:
+        entries = {r: data["entries"].get(entry_key(f"n{n}-{r}", proto)) for r in RUNGS}
+        entries = {r: e for r, e in entries.items() if e and e["samples"]}
+        if len(entries) < 2:
+            continue
+        ref = [r for r in RUNGS if r in entries][-1]
+        rv = q1_values(entries[ref])
+        for rung, entry in entries.items():
+            if rung == ref:
+                continue
+            v = q1_values(entry)
+            for q in Q1_QUANTITIES:
+                rows.append({"protocol": proto, "rung": rung, "reference": ref, "quantity": q, "label": v[q][0],
+                             "value": v[q][1:], "reference_value": rv[q][1:],
+                             "samples": (entry["ensemble"]["n_samples"], entries[ref]["ensemble"]["n_samples"]),
+                             "sigma": difference_sigma(v[q], rv[q], entry["ensemble"]["n_samples"],
+                                                       entries[ref]["ensemble"]["n_samples"])})
+    return rows
+
+
+def _trend(points):
+    """Weighted least-squares slope of y against ln N, its error and σ-level; points: (N, y, err)."""
+    pts = [(n, y, e) for n, y, e in points if y is not None and e is not None and e > 0]
+    if len(pts) < 2:
+        return None
+    x = np.log([p[0] for p in pts])
+    y = np.array([p[1] for p in pts])
+    w = 1.0 / np.array([p[2] for p in pts]) ** 2
+    A = np.stack([np.ones_like(x), x], axis=1)
+    cov = np.linalg.inv(A.T @ (w[:, None] * A))
+    slope = float((cov @ (A.T @ (w * y)))[1])
+    err = float(math.sqrt(cov[1, 1]))
+    return {"slope_per_ln_n": slope, "err": err, "sigma": slope / err, "n_values": [int(p[0]) for p in pts]}
+
+
+def ladder(data: dict) -> dict:
+    """Q2: per protocol, the r3e-4 entries by N (N = 400 included as the ladder's first rung)."""
+    out = {}
+    for proto in PROTOCOL_NAMES:
+        rows = []
+        for cell, c in CELLS.items():
+            e = data["entries"].get(entry_key(cell, proto))
+            if c["rung"] == "r3e-4" and e and e["samples"]:
+                rows.append((c["n"], e))
+        out[proto] = sorted(rows, key=lambda r: r[0])
+    return out
+
+
+def _planned(cell: str) -> int:
+    return max([n for c, n in PLAN if c == cell] or [0])
+
+
+def write_figures(data: dict, figdir) -> list[Path]:
+    """scaling_sp.png (S_P/⟨P⟩² for every N, both protocols, k⁻¹ guide) and scaling_exponents.png (ν, η vs N)."""
+    from . import plotting  # noqa: F401 - selects the Agg backend
+    import matplotlib.pyplot as plt
+
+    figdir = Path(figdir)
+    figdir.mkdir(parents=True, exist_ok=True)
+    lad = ladder(data)
+    colors = {"frictional": plt.cm.Reds, "frictionless-until-jamming": plt.cm.Blues}
+    fig, ax = plt.subplots(figsize=(6.0, 4.5))
+    kall = []
+    for proto, rows in lad.items():
+        for j, (n, e) in enumerate(rows):
+            sp = e["ensemble"].get("sp")
+            if not sp:
+                continue
+            k = np.array(sp["k"], dtype=float)
+            s = np.array(sp["S_over_P2"], dtype=float)
+            err = np.array([np.nan if v is None else v for v in sp["S_over_P2_err"]], dtype=float)
+            c = colors[proto](0.45 + 0.5 * (j + 1) / max(1, len(rows)))
+            ax.errorbar(k, s, yerr=err, fmt="o-" if proto == "frictional" else "s--", ms=3, lw=1, color=c,
+                        capsize=2, label=f"{SHORT[proto]}, N = {n} ({e['ensemble']['n_samples']})")
+            kall.extend(k[np.isfinite(s)])
+    if kall:
+        k0 = np.geomspace(min(kall), max(kall), 20)
+        ys = [v for rows in lad.values() for _, e in rows for v in (e["ensemble"].get("sp") or {}).get("S_over_P2", [])
+              if v is not None]
+        ax.plot(k0, 0.5 * max(ys) * k0[0] / k0, "k:", lw=1, label=r"$k^{-1}$ (paper, frictional)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"wavenumber $k$ (1/length, reduced units)")
+    ax.set_ylabel(r"$S_P(k)/\langle P\rangle^2$ (area)")
+    ax.set_title("pressure spectrum by N (strain step 3e-4, cap 2e4)", fontsize=9)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    paths = [figdir / "scaling_sp.png"]
+    fig.savefig(paths[0], dpi=120)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(8.0, 3.5))
+    for ax, name, label in zip(axes, ("nu", "eta"), ("ν (S_P ∝ k^−ν)", "η (V_P ∝ R^−η)")):
+        for proto, rows in lad.items():
+            pts = [(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in rows
+                   if e["ensemble"].get(name) is not None]
+            if pts:
+                ax.errorbar([p[0] for p in pts], [p[1] for p in pts],
+                            yerr=[np.nan if p[2] is None else p[2] for p in pts],
+                            fmt="o-" if proto == "frictional" else "s--", capsize=3,
+                            color="tab:red" if proto == "frictional" else "tab:blue", label=SHORT[proto])
+            ax.axhline(PAPER[proto][name], color="tab:red" if proto == "frictional" else "tab:blue", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_xlabel("N (disks)")
+        ax.set_ylabel(label)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.suptitle("exponents vs N (jackknife errors; dotted: the paper at N = 16000)", fontsize=9)
+    fig.tight_layout()
+    paths.append(figdir / "scaling_exponents.png")
+    fig.savefig(paths[1], dpi=120)
+    plt.close(fig)
+    return paths
+
+
+def running_samples(runs) -> list[dict]:
+    """Samples of the run directories under ``runs`` that are not finished: key, status and their last progress."""
+    from .ensemble import Manifest, sample_paths
+
+    out = []
+    for cell in CELLS:
+        celldir = Path(runs) / cell
+        if not (celldir / "manifest.json").exists():
+            continue
+        for s in Manifest(celldir).samples():
+            if s["status"] == "done":
+                continue
+            row = {"key": f"{cell}/{s['protocol']}/{s['index']:03d}", "status": s["status"]}
+            path = sample_paths(celldir, s["protocol"], s["index"])["progress"]
+            try:
+                row.update(json.loads(path.read_text()))
+            except (OSError, json.JSONDecodeError):
+                pass
+            out.append(row)
+    return out
+
+
+def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
+    """scaling.md (status, Q1 table and verdict, Q2 table and trend) and the two figures, from the records alone;
+    with ``runs`` (the campaign's run directories) also how far the unfinished samples have got."""
+    records = Path(records)
+    data = load_records(records)
+    md_path = Path(md_path) if md_path is not None else records.with_suffix(".md")
+    figdir = Path(figdir) if figdir is not None else md_path.parent / "figures"
+    figs = write_figures(data, figdir)
+    L = ["# The scaling campaign: protocol convergence (Q1) and the size ladder (Q2)", "",
+         f"Generated by `jamstress reproduce --preset scaling --record-only` from `{records.name}` alone "
+         "(the per-sample records; packing files are not in git). Model: μ 1, γ_n 5e4, dt 1e-4 (docs/calibration.md), "
+         f"kn 2e5, target P 72, dilute start φ {START_PACKING_FRACTION}, master seed {MASTER_SEED} for both protocols "
+         "(sample i of both starts from the same packing). Errors are standard errors over samples; ν and η errors "
+         "are jackknife over samples (≥ 3 samples), else fit errors.", "",
+         "Run, resume and record (one worker; rerunning resumes: finished samples are kept, interrupted ones "
+         "continue from their checkpoints; a cell, protocol and sample range can be run alone):", "", "```bash",
+         "nice -n 19 jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --commit",
+         "jamstress reproduce --preset scaling --cell n400-r1e-4 --protocol frictional --sample-range 0:2 --out runs/scaling",
+         "jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --record-only --commit",
+         "```", "", "Plan (cell: samples per protocol, in this order): " +
+         ", ".join(f"{c}: {n}" for c, n in PLAN) + ". Rungs: " +
+         "; ".join(f"{r} = strain step {v['strain_step']:g}, relaxations capped at {v['max_relax_steps']:g} steps, "
+                   f"force tol {v['force_tol']:g}" for r, v in RUNGS.items()) + ".", "",
+         "## Status", "", "| cell | protocol | strain step | relaxation cap | force tol | samples recorded / planned | "
+         "relaxed | MD steps per sample | commits |", "|---|---|---|---|---|---|---|---|---|"]
+    for cell in CELLS:
+        for proto in PROTOCOL_NAMES:
+            e = data["entries"].get(entry_key(cell, proto))
+            planned = _planned(cell)
+            if e is None and not planned:
+                continue
+            r = RUNGS[CELLS[cell]["rung"]]
+            got = e["ensemble"]["n_samples"] if e else 0
+            commits = ", ".join(sorted({s["git_commit"][:8] for s in e["samples"]})) if e else ""
+            steps = _fmt(*e["ensemble"]["md_steps"], digits=3) if e and got else "–"
+            relaxed = f"{e['ensemble']['relaxed_samples']}/{got}" if e else "–"
+            L.append(f"| {cell} | {SHORT[proto]} | {r['strain_step']:g} | {r['max_relax_steps']:g} | {r['force_tol']:g} "
+                     f"| {got} / {planned} | {relaxed} | {steps} | {commits} |")
+    live = [r for r in running_samples(runs) if "cycle" in r] if runs is not None else []
+    if live:
+        L += ["", f"Unfinished samples with progress (at {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}):", ""]
+        L += [f"- {r['key']}: cycle {r['cycle']}, φ {r['packing_fraction']:.4f}, P {r['pressure']:.3g} / "
+              f"{r['target_pressure']:g}, {r['phase']}, {r['elapsed'] / 60:.0f} min of wall time" for r in live]
+    L += ["", "## Q1: does the finite-rate protocol converge to the paper's? (N = 400)", ""]
+    for proto in PROTOCOL_NAMES:
+        entries = [(r, data["entries"].get(entry_key(f"n400-{r}", proto))) for r in RUNGS]
+        entries = [(r, e) for r, e in entries if e and e["samples"]]
+        if not entries:
+            continue
+        vals = [(r, q1_values(e), e["ensemble"]["n_samples"]) for r, e in entries]
+        L += [f"### {SHORT[proto]}", "", "| quantity | " + " | ".join(
+            f"{r} ({RUNGS[r]['strain_step']:g}, cap {RUNGS[r]['max_relax_steps']:g}; {n} samples)" for r, _, n in vals) + " |",
+            "|---|" + "---|" * len(vals)]
+        for q in Q1_QUANTITIES:
+            L.append(f"| {vals[0][1][q][0]} | " + " | ".join(_fmt(v[q][1], v[q][2]) for _, v, _ in vals) + " |")
+        L.append("")
+    rows = q1_comparison(data)
+    if rows:
+        L += ["Differences (rung − reference)/σ, σ the two standard errors combined (a single-sample side: σ is "
+              "the other's sample spread × √(1 + 1/n)); **bold**: beyond 2σ:", "",
+              "| protocol | rung vs reference | " + " | ".join(q for q in Q1_QUANTITIES) + " |",
+              "|---|---|" + "---|" * len(Q1_QUANTITIES)]
+        pairs = sorted({(r["protocol"], r["rung"], r["reference"]) for r in rows}, key=lambda t: (t[0], t[1]))
+        for proto, rung, ref in pairs:
+            cells = []
+            for q in Q1_QUANTITIES:
+                s = next(r["sigma"] for r in rows if (r["protocol"], r["rung"], r["quantity"]) == (proto, rung, q))
+                cells.append("–" if s is None else (f"**{s:+.1f}**" if abs(s) > 2 else f"{s:+.1f}"))
+            L.append(f"| {SHORT[proto]} | {rung} vs {ref} | " + " | ".join(cells) + " |")
+        L += ["", "Quantities: " + "; ".join(f"{q}: {lab}" for q, lab in
+                                                 ((q, q1_values(data['entries'][entry_key('n400-r3e-4', PROTOCOL_NAMES[0])])[q][0])
+                                                  for q in Q1_QUANTITIES)) + ".", ""]
+        L += ["**Q1 verdict (so far):** " + q1_verdict(rows), ""]
+    else:
+        L += ["**Q1 verdict:** not yet measurable (fewer than two rungs with samples for a protocol).", ""]
+    L += ["## Q2: does the frictional ν rise and η fall with N? (strain step 3e-4, cap 2e4)", "",
+          "| N | protocol | samples | φ | φ_J | Z (non-rattlers) | ν | η |", "|---|---|---|---|---|---|---|---|"]
+    lad = ladder(data)
+    for proto, rows_ in lad.items():
+        for n, e in rows_:
+            en = e["ensemble"]
+            L.append(f"| {n} | {SHORT[proto]} | {en['n_samples']} | {_fmt(*en['packing_fraction'])} | "
+                     f"{_fmt(*en['jamming_packing_fraction'])} | {_fmt(*en['z_mechanical'])} | "
+                     f"{_fmt(en['nu'], en['nu_err'], 3)} | {_fmt(en['eta'], en['eta_err'], 3)} |")
+    L += ["", f"![S_P by N]({figs[0].relative_to(md_path.parent)})", "",
+          f"![nu and eta by N]({figs[1].relative_to(md_path.parent)})", "", "**Q2 verdict (so far):** " + q2_verdict(lad), ""]
+    md_path.write_text("\n".join(L) + "\n")
+    return md_path
+
+
+def q1_verdict(rows: list[dict]) -> str:
+    parts = []
+    for proto in PROTOCOL_NAMES:
+        for rung in RUNGS:
+            sel = [r for r in rows if r["protocol"] == proto and r["rung"] == rung and r["sigma"] is not None]
+            if not sel:
+                continue
+            worst = max(sel, key=lambda r: abs(r["sigma"]))
+            beyond = [r["quantity"] for r in sel if abs(r["sigma"]) > 2]
+            parts.append(f"{SHORT[proto]} {rung} vs {worst['reference']}: {len(beyond)} of {len(sel)} quantities beyond "
+                         f"2σ (largest {worst['sigma']:+.1f}σ, {worst['label']})")
+    return "; ".join(parts) + "." if parts else "no comparison with errors yet."
+
+
+def q2_verdict(lad: dict) -> str:
+    parts = []
+    for proto, rows in lad.items():
+        for name in ("nu", "eta"):
+            t = _trend([(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in rows])
+            if t is None:
+                parts.append(f"{SHORT[proto]} {name}: fewer than two N with an error")
+            else:
+                parts.append(f"{SHORT[proto]} {name}: d{name}/d ln N = {t['slope_per_ln_n']:+.3f} ± {t['err']:.3f} "
+                             f"({t['sigma']:+.1f}σ) over N = {', '.join(map(str, t['n_values']))}")
+    return "; ".join(parts) + "."
