@@ -186,7 +186,6 @@ def test_difference_sigma_of_one_sample_against_an_ensemble_uses_the_ensemble_sp
 def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_path):
     # a finished sample in the ensemble layout (a force-balanced random packing standing in for a compression)
     from jamstress.ensemble import Manifest, sample_paths
-    from jamstress.h5 import save_packing
 
     runs, cell = tmp_path / "runs", "n400-r3e-4"
     manifest = Manifest(runs / cell)
@@ -197,7 +196,7 @@ def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_
     path = sample_paths(runs / cell, "frictional", 1)["file"]
     path.parent.mkdir(parents=True)
     packing = synthetic.balanced_contacts(400, 1.2, 7)
-    save_packing(path, packing, metadata={"compression": summary, "ensemble": {
+    packing.save(path, metadata={"compression": summary, "ensemble": {
         "protocol": "frictional", "index": 1, "seed": 99, "master_seed": 1, "git_commit": "abc"}})
     manifest.data["samples"]["frictional/001"].update(status="done")
     manifest.save()
@@ -217,7 +216,7 @@ def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_
     entry["compress"]["strain_step"] = 1e-3  # records made with other settings are not extended
     scaling.save_records(records, data)
     manifest.data["samples"]["frictional/000"].update(status="done")
-    save_packing(sample_paths(runs / cell, "frictional", 0)["file"], packing, metadata={"compression": summary,
+    packing.save(sample_paths(runs / cell, "frictional", 0)["file"], metadata={"compression": summary,
                  "ensemble": {"protocol": "frictional", "index": 0, "seed": 98, "master_seed": 1}})
     manifest.save()
     with pytest.raises(JamstressError, match="compress"):

@@ -106,7 +106,8 @@ def _run_here(packing, model, settings, workdir, checkpoint, checkpoint_interval
 
 def _launch(packing, model, settings, ranks, checkpoint, checkpoint_interval, progress, resume):
     """K ranks under the MPI launcher; rank 0 writes the result file and prints the log rows (JSON lines)."""
-    from ..h5 import load_metadata, load_model, save_packing
+    from ..h5 import load_metadata, load_model
+    from ..model import HertzMindlin
     from ..packing import Packing
     from ..protocols import CompressionResult, CompressSettings, read_compression_log
 
@@ -116,7 +117,7 @@ def _launch(packing, model, settings, ranks, checkpoint, checkpoint_interval, pr
                "checkpoint_interval": checkpoint_interval,
                "resume": None if resume is None else str(Path(resume).resolve()), "progress": progress is not None}
         if resume is None:
-            save_packing(workdir / "start.h5", packing)
+            packing.save(workdir / "start.h5")
             job.update(model=model.to_dict(), settings=settings.model_dump())
         (workdir / "job.json").write_text(json.dumps(job))
         command = [*launcher(), "-n", str(ranks), sys.executable, "-m", "jamstress.lammps_backend", str(workdir)]
@@ -134,7 +135,7 @@ def _launch(packing, model, settings, ranks, checkpoint, checkpoint_interval, pr
                                  f"the lammps backend failed (exit {code}): {' | '.join(lines[-5:])}")
         path = workdir / "result.h5"
         meta = load_metadata(path)
-        result = CompressionResult(packing=Packing.load(path), model=load_model(path),
+        result = CompressionResult(packing=Packing.load(path), model=HertzMindlin.from_dict(load_model(path)),
                                    settings=CompressSettings(**meta["settings"]), log=read_compression_log(path),
                                    summary=meta["compression"])
     if not result.summary["relaxed"]:

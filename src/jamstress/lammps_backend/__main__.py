@@ -6,8 +6,8 @@ import warnings
 from pathlib import Path
 
 from ..errors import JamstressError
-from ..h5 import load_packing
 from ..model import HertzMindlin
+from ..packing import Packing
 from ..protocols import CompressSettings
 from .driver import LammpsCompressor
 
@@ -21,7 +21,7 @@ def main(workdir: str) -> int:
             runner = LammpsCompressor.resume(job["resume"], workdir=workdir,
                                              checkpoint_interval=job["checkpoint_interval"], progress=progress)
         else:
-            runner = LammpsCompressor(load_packing(workdir / "start.h5"), HertzMindlin.from_dict(job["model"]),
+            runner = LammpsCompressor(Packing.load(workdir / "start.h5"), HertzMindlin.from_dict(job["model"]),
                                       CompressSettings(**job["settings"]), workdir=workdir,
                                       checkpoint=job["checkpoint"], checkpoint_interval=job["checkpoint_interval"],
                                       progress=progress)
