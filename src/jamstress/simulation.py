@@ -15,7 +15,6 @@ from .packing import INERTIA_FACTOR, Contacts, Packing
 
 
 ACTIVE_WINDOW = 64  # steps between selections of the active set (sparse serial stepping, exact)
-PARALLEL_MIN_PARTICLES = 8000  # below this, threads cost more in synchronisation than they save (measured)
 SORTS = ("auto", "once", "off")
 RESORT_SPREAD = 2.0  # "auto": re-sort once the mean index distance of listed pairs doubled since the last sort
 
@@ -37,7 +36,8 @@ class Simulation:
     packing : initial state; its ``contacts.spring`` (if any) seeds the tangential history
     model   : HertzMindlin;  dt : time step (warns above the documented stability bound)
     skin    : Verlet skin (default 0.3 × smallest radius)
-    threads : numba threads (default: 1 below PARALLEL_MIN_PARTICLES particles, else all cores);
+    threads : numba threads (default 1: on the dense N = 16000 benchmark 2 threads measured slower than 1,
+              0.67x against 0.84-0.88x LAMMPS before the engine sorted and 0.41x against 1.25x after, on 2 cores);
               1 selects serial kernels without threading overhead; results do not depend on it
     viscous_damping : rate γ (1/time) of a background velocity damping: after every step
               v ← v e^{−γ dt}, ω ← ω e^{−γ dt} (a splitting of dv/dt = F/m − γ v); forces stay the
@@ -76,7 +76,7 @@ class Simulation:
             # keep the minimum image unique for every listed pair
             self.skin = 0.99 * (0.5 * min(packing.box) - 2.0 * float(packing.radii.max()))
         if threads is None:
-            threads = 1 if packing.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
+            threads = 1
         if not (isinstance(threads, int) and 1 <= threads <= numba.config.NUMBA_NUM_THREADS):
             raise fail("threads", threads, f"must be an integer in [1, {numba.config.NUMBA_NUM_THREADS}]")
         self.threads = threads
