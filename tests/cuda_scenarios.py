@@ -26,7 +26,8 @@ STATE = ("positions", "velocities", "omegas", "forces", "torques", "_spring", "_
 
 
 def _state(sim, prefix=""):
-    """The engine arrays (engine order, as the device sums) under the names of STATE."""
+    """The engine arrays under the names of STATE (in the packing's order: the scenarios that compare with
+    naive references or fixed capacities run with ``sort="off"``)."""
     arrays = sim.checkpoint_arrays()
     out = {prefix + name: np.asarray(arrays[name.lstrip("_")]).copy() for name in STATE}
     out[prefix + "rebuilds"] = np.array(sim.rebuilds)
@@ -40,7 +41,7 @@ def forces(engine):
     p = overlapping_packing(n=30, seed=3)
     for lever in ("seed", "lammps"):
         model = js.HertzMindlin(kn=2e5, gamma_n=30.0, mu=0.3, lever_arm=lever)
-        sim = js.Simulation(p, model, dt=5e-5, check_dt=False, backend=engine)
+        sim = js.Simulation(p, model, dt=5e-5, check_dt=False, backend=engine, sort="off")
         sim.run(10)
         out.update(_state(sim, f"{lever}_before_"))
         sim.run(1)
@@ -52,7 +53,7 @@ def rebuilds(engine):
     """A hot dense packing with a tiny skin (a rebuild every few steps), two systems in one batch, chunks of 7 steps."""
     packings = [overlapping_packing(n=30, seed=7, v_scale=2.0), overlapping_packing(n=24, seed=8, v_scale=2.0)]
     model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
-    sims = [js.Simulation(p, model, dt=5e-5, check_dt=False, skin=0.005) for p in packings]
+    sims = [js.Simulation(p, model, dt=5e-5, check_dt=False, skin=0.005, sort="off") for p in packings]
     if engine == "cuda":
         from jamstress.cuda import DeviceBatch
 
@@ -74,7 +75,7 @@ def growth(engine):
     p = js.Packing.random(n=30, packing_fraction=0.5, seed=3)
     p = p.replace(velocities=20.0 * np.random.default_rng(3).normal(size=(30, 2)))
     model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
-    sim = js.Simulation(p, model, dt=2e-4, check_dt=False, skin=0.05)
+    sim = js.Simulation(p, model, dt=2e-4, check_dt=False, skin=0.05, sort="off")
     out = {"initial_need": np.array(int(np.bincount(np.concatenate([
         np.repeat(np.arange(p.n), np.diff(sim.engine_state.pairs.row_start)), sim.engine_state.pairs.partner]),
         minlength=p.n).max()))}
@@ -256,7 +257,7 @@ def closing_ring():
 def overflow_in_rebuild(engine):
     """The closing ring for 40 steps of 5e-3; on the device the slots overflow inside a rebuild, with the
     leader-first schedule: every thread must pass every grid barrier of every launch."""
-    sim = js.Simulation(closing_ring(), js.HertzMindlin(), dt=5e-3, check_dt=False, skin=0.3)
+    sim = js.Simulation(closing_ring(), js.HertzMindlin(), dt=5e-3, check_dt=False, skin=0.3, sort="off")
     out = {}
     if engine == "cuda":
         from jamstress.cuda import DeviceBatch

@@ -166,8 +166,10 @@ class TestCudaEqualsNumba:
             assert np.array_equal(gpu[name], cpu[name]), name
 
     def test_slots_grew_on_device(self, simulated):
+        """From one slot, the device grew to the longest full row it met (at least the CPU's longest half row, 3;
+        4 since the engine-state change, with the trajectory still bitwise the CPU's: see test_state_bitwise)."""
         r = simulated["growth"]
-        assert int(r["regrowths"]) >= 2 and int(r["slot_capacity"]) == 3 and int(r["cell_capacity"]) > 1
+        assert int(r["regrowths"]) >= 2 and int(r["slot_capacity"]) >= 3 and int(r["cell_capacity"]) > 1
 
     def test_slot_overflow_inside_a_rebuild_keeps_the_grid_together(self, simulated):
         """Disk 0 (thread 0) overflows its one slot inside a rebuild while thread 0 runs ahead after every

@@ -104,7 +104,7 @@ def test_auto_sort_renumbers_a_mixing_gas_and_resumes_bitwise(tmp_path):
     p = js.Packing.random(n=400, packing_fraction=0.4, seed=5)
     p = p.replace(velocities=3.0 * rng.normal(size=(400, 2)))
     model = js.HertzMindlin(kn=2e5, gamma_n=50.0, mu=0.5)
-    sim = js.Simulation(p, model, dt=1e-4, check_dt=False)
+    sim = js.Simulation(p, model, dt=1e-4, check_dt=False, sort="auto")
     sim.run(500)
     sim.save(tmp_path / "c.h5")
     for _ in range(30):

@@ -46,9 +46,10 @@ class Simulation:
               particles that may touch a neighbor within the window; while fewer than half do,
               evaluate only their pairs and move the others ballistically (exact: the same bits as
               0, which evaluates every pair every step); 4–7× faster in a cold gas (bench_gas.py)
-    sort    : "auto" (default): sort at construction and again at the start of a ``run`` once
-              the mean index distance of listed pairs has grown RESORT_SPREAD-fold since the last
-              sort (disks have mixed); "once": at construction only; "off": keep the input order
+    sort    : "once" (default): sort at construction; "auto": also again at the start of a ``run``
+              once the mean index distance of listed pairs has grown RESORT_SPREAD-fold since the
+              last sort (disks have mixed; the GPU's device-side protocol never renumbers, so its
+              bitwise parity is with "once"); "off": keep the input order
     backend : a name of ``jamstress.backends``: "numba" (CPU kernels) or another backend, whose
               ``run`` takes the state there, runs and writes it back; setup and views stay on the
               CPU ("cuda": the GPU engine of ``jamstress.cuda``); what a backend cannot do
@@ -57,7 +58,7 @@ class Simulation:
 
     def __init__(self, packing: Packing, model: HertzMindlin, dt: float, *, skin: float | None = None,
                  threads: int | None = None, check_dt: bool = True, viscous_damping: float = 0.0,
-                 backend: str = "numba", active_window: int | None = None, sort: str = "auto"):
+                 backend: str = "numba", active_window: int | None = None, sort: str = "once"):
         if not isinstance(packing, Packing):
             raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
         if not packing.periodic:

@@ -263,15 +263,17 @@ class DeviceBatch:
 
     def _draw_kicks(self, sys_int) -> None:
         """Refill the kick ring of every agitated system that has used all its kicks: the next
-        ``kick_capacity`` kicks, each ``rng.standard_normal((n, 2))`` as protocols.Compressor draws them."""
+        ``kick_capacity`` kicks, each ``rng.standard_normal((n, 2))`` as protocols.Compressor draws them (one row per
+        particle of the packing given), put in the engine's order of the device arrays."""
         for b, rng in self._kick_rngs.items():
             first, ready = int(sys_int[b, K.I_KICKS]), int(sys_int[b, K.I_KICKS_READY])
             if first < ready:
                 continue
             f, n = int(self.first[b]), int(self.counts[b])
+            order = self.sims[b].engine_order
             ring = np.zeros((n, self.kick_capacity, 2))
             for k in range(first, first + self.kick_capacity):
-                ring[:, k % self.kick_capacity] = rng.standard_normal((n, 2))
+                ring[:, k % self.kick_capacity] = rng.standard_normal((n, 2))[order]
             self.d["kick_noise"][f:f + n].copy_to_device(ring)
             sys_int[b, K.I_KICKS_READY] = first + self.kick_capacity
 
