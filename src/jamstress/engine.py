@@ -221,120 +221,140 @@ def _kick_drift_impl(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_bui
     return worst
 
 
-PAIR_BLOCK = 128  # candidate pairs per vectorised block of the serial dense kernel (its scratch stays in L1; measured)
+PAIR_BLOCK = 128  # listed pairs per vectorised block of the serial dense kernel (its scratch stays in L1; measured)
+_U = np.uint64  # index type of the serial dense kernel (see there)
 
 
 @numba.njit(cache=True)
 def pair_scratch(row_start):
-    """Scratch of ``_forces_and_kick_serial``: values (18, C) and pair indices (3, C), with C ≥ PAIR_BLOCK
-    and ≥ the longest row of the list ``row_start``."""
-    longest = 0
-    for i in range(row_start.shape[0] - 1):
-        longest = max(longest, row_start[i + 1] - row_start[i])
-    width = max(PAIR_BLOCK, longest)
-    return np.empty((18, width)), np.empty((3, width), np.int64)
+    """Scratch of ``_forces_and_kick_serial`` for the pair list ``row_start``: values (18, PAIR_BLOCK),
+    pair indices (4, PAIR_BLOCK), and each listed pair's row i (P,)."""
+    n = row_start.shape[0] - 1
+    pair_row = np.empty(row_start[n], np.int64)
+    for i in range(n):
+        pair_row[row_start[i]:row_start[i + 1]] = i
+    return np.empty((18, PAIR_BLOCK)), np.empty((4, PAIR_BLOCK), np.int64), pair_row
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, gamma_n,
+def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt, gamma_n,
                             gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
                             keep, damped, values, slots):
-    """Serial dense pass: pair forces scattered to both particles, then each particle's second half kick.
+    """Serial dense pass: pair forces scattered to both particles, then every particle's second half kick.
 
-    Rows run in ascending i, in blocks of whole rows with at most C = values.shape[1] candidate
-    pairs. Per block: (a) every candidate pair is tested for contact; a pair apart gets the zeros
-    the law would return, a touching pair's inputs are packed into ``values`` rows 0–11 and its
-    (k, i, j) into ``slots``; (b) the contact law runs over the packed pairs (inlined, branch-free:
-    LLVM vectorises it); (c) the results are scattered in pair order, then the block's particles
-    are kicked. Particle p receives its pairs (i, p), i < p, in ascending i before its own row adds
-    (p, j), j > p, in ascending j: the same sums, bit for bit, as ``gather``, and no later row
-    reads p, so p is kicked as soon as its block is done. Per-pair torques are not stored (only the
-    threaded gather reads them). With ``damped``, each kicked v and ω is multiplied by ``keep`` =
-    e^{−γ dt}. Returns (max |F|², max |τ|).
+    The listed pairs k = (pair_row[k], partner[k]) run in ascending k, in blocks of C = PAIR_BLOCK
+    pairs. Per block: (a) every pair is tested for contact without a branch: its inputs go to
+    ``values`` rows 0–11 and its (k, i, j) to ``slots`` rows 0–2 at the next free column, which
+    only a touching pair keeps, while an apart pair's k goes to row 3; (b) the contact law runs
+    over the packed pairs (inlined, branch-free: LLVM vectorises it); (c) the results are scattered
+    in pair order, and the apart pairs get the zeros the law would return. Particle p receives its
+    pairs (i, p), i < p, in ascending i before its own row adds (p, j), j > p, in ascending j: the
+    same sums, bit for bit, as ``gather``. Per-pair torques are not stored (only the threaded
+    gather reads them). With ``damped``, each kicked v and ω is multiplied by ``keep`` = e^{−γ dt}.
+    Returns (max |F|², max |τ|).
+
+    The arrays are indexed through 1D views with unsigned indices: numba then emits no
+    negative-index wraparound and no shape or stride loads, and the loops keep their state in
+    registers instead of on the stack (30 % faster at N = 16000, measured; the same bits).
     """
     n = pos.shape[0]
-    cap = values.shape[1]
-    force[:, :] = 0.0
-    torque[:] = 0.0
-    f2 = 0.0
-    t1 = 0.0
+    n_pairs = partner.shape[0]
+    x = pos.reshape(-1)
+    v = vel.reshape(-1)
+    f = force.reshape(-1)
+    xi = spring.reshape(-1)
+    fp = pair_force.reshape(-1)
+    val = values.reshape(-1)
+    slot = slots.reshape(-1)
+    one = _U(1)
+    two = _U(2)
+    c = _U(PAIR_BLOCK)
     lx = box[0]
     ly = box[1]
-    i = 0
-    while i < n:
-        first = i
-        m = 0
-        while i < n and m + row_start[i + 1] - row_start[i] <= cap:  # (a) pack whole rows
-            xi = pos[i, 0]
-            yi = pos[i, 1]
+    f[:] = 0.0
+    torque[:] = 0.0
+    for first in range(0, n_pairs, PAIR_BLOCK):
+        m = _U(0)
+        apart = _U(0)
+        for pair in range(first, min(first + PAIR_BLOCK, n_pairs)):  # (a) pack; m advances if touching
+            k = _U(pair)
+            i = _U(pair_row[k])
+            j = _U(partner[k])
+            dx = _min_image(x[two * i] - x[two * j], lx)
+            dy = _min_image(x[two * i + one] - x[two * j + one], ly)
             ri = radii[i]
-            for k in range(row_start[i], row_start[i + 1]):
-                j = partner[k]
-                dx = _min_image(xi - pos[j, 0], lx)
-                dy = _min_image(yi - pos[j, 1], ly)
-                radsum = ri + radii[j]
-                if dx * dx + dy * dy >= radsum * radsum:  # apart: what the pair law returns
-                    touch[k] = False
-                    pair_force[k, 0] = 0.0
-                    pair_force[k, 1] = 0.0
-                    spring[k, 0] = 0.0
-                    spring[k, 1] = 0.0
-                    continue
-                values[0, m] = dx
-                values[1, m] = dy
-                values[2, m] = vel[i, 0] - vel[j, 0]
-                values[3, m] = vel[i, 1] - vel[j, 1]
-                values[4, m] = omega[i]
-                values[5, m] = omega[j]
-                values[6, m] = ri
-                values[7, m] = radii[j]
-                values[8, m] = mass[i]
-                values[9, m] = mass[j]
-                values[10, m] = spring[k, 0]
-                values[11, m] = spring[k, 1]
-                slots[0, m] = k
-                slots[1, m] = i
-                slots[2, m] = j
-                m += 1
-            i += 1
-        for q in range(m):  # (b) the law over the packed pairs
+            rj = radii[j]
+            radsum = ri + rj
+            touching = dx * dx + dy * dy < radsum * radsum
+            touch[k] = touching
+            val[m] = dx
+            val[c + m] = dy
+            val[_U(2) * c + m] = v[two * i] - v[two * j]
+            val[_U(3) * c + m] = v[two * i + one] - v[two * j + one]
+            val[_U(4) * c + m] = omega[i]
+            val[_U(5) * c + m] = omega[j]
+            val[_U(6) * c + m] = ri
+            val[_U(7) * c + m] = rj
+            val[_U(8) * c + m] = mass[i]
+            val[_U(9) * c + m] = mass[j]
+            val[_U(10) * c + m] = xi[two * k]
+            val[_U(11) * c + m] = xi[two * k + one]
+            slot[m] = pair
+            slot[c + m] = i
+            slot[two * c + m] = j
+            slot[_U(3) * c + apart] = pair
+            kept = _U(touching)
+            m += kept
+            apart += one - kept
+        for column in range(np.int64(m)):  # (b) the law over the packed pairs
+            q = _U(column)
             _, fx, fy, ti, tj, sx, sy = pair_law_inline(
-                values[0, q], values[1, q], values[2, q], values[3, q], values[4, q], values[5, q],
-                values[6, q], values[7, q], values[8, q], values[9, q], values[10, q], values[11, q],
+                val[q], val[c + q], val[_U(2) * c + q], val[_U(3) * c + q], val[_U(4) * c + q],
+                val[_U(5) * c + q], val[_U(6) * c + q], val[_U(7) * c + q], val[_U(8) * c + q],
+                val[_U(9) * c + q], val[_U(10) * c + q], val[_U(11) * c + q],
                 kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
-            values[12, q] = fx
-            values[13, q] = fy
-            values[14, q] = ti
-            values[15, q] = tj
-            values[16, q] = sx
-            values[17, q] = sy
-        for q in range(m):  # (c) scatter in pair order
-            k = slots[0, q]
-            a = slots[1, q]
-            b = slots[2, q]
-            fx = values[12, q]
-            fy = values[13, q]
-            touch[k] = True
-            pair_force[k, 0] = fx
-            pair_force[k, 1] = fy
-            spring[k, 0] = values[16, q]
-            spring[k, 1] = values[17, q]
-            force[a, 0] += fx
-            force[a, 1] += fy
-            torque[a] += values[14, q]
-            force[b, 0] -= fx
-            force[b, 1] -= fy
-            torque[b] += values[15, q]
-        for p in range(first, i):
-            vel[p, 0] += kick_v[p] * force[p, 0]
-            vel[p, 1] += kick_v[p] * force[p, 1]
-            omega[p] += kick_w[p] * torque[p]
-            if damped:
-                vel[p, 0] *= keep
-                vel[p, 1] *= keep
-                omega[p] *= keep
-            f2 = max(f2, force[p, 0] * force[p, 0] + force[p, 1] * force[p, 1])
-            t1 = max(t1, abs(torque[p]))
+            val[_U(12) * c + q] = fx
+            val[_U(13) * c + q] = fy
+            val[_U(14) * c + q] = ti
+            val[_U(15) * c + q] = tj
+            val[_U(16) * c + q] = sx
+            val[_U(17) * c + q] = sy
+        for column in range(np.int64(m)):  # (c) scatter in pair order
+            q = _U(column)
+            k = _U(slot[q])
+            a = _U(slot[c + q])
+            b = _U(slot[two * c + q])
+            fx = val[_U(12) * c + q]
+            fy = val[_U(13) * c + q]
+            fp[two * k] = fx
+            fp[two * k + one] = fy
+            xi[two * k] = val[_U(16) * c + q]
+            xi[two * k + one] = val[_U(17) * c + q]
+            f[two * a] += fx
+            f[two * a + one] += fy
+            torque[a] += val[_U(14) * c + q]
+            f[two * b] -= fx
+            f[two * b + one] -= fy
+            torque[b] += val[_U(15) * c + q]
+        for column in range(np.int64(apart)):
+            k = _U(slot[_U(3) * c + _U(column)])
+            fp[two * k] = 0.0
+            fp[two * k + one] = 0.0
+            xi[two * k] = 0.0
+            xi[two * k + one] = 0.0
+    f2 = 0.0
+    t1 = 0.0
+    for particle in range(n):
+        p = _U(particle)
+        v[two * p] += kick_v[p] * f[two * p]
+        v[two * p + one] += kick_v[p] * f[two * p + one]
+        omega[p] += kick_w[p] * torque[p]
+        if damped:
+            v[two * p] *= keep
+            v[two * p + one] *= keep
+            omega[p] *= keep
+        f2 = max(f2, f[two * p] * f[two * p] + f[two * p + one] * f[two * p + one])
+        t1 = max(t1, abs(torque[p]))
     return f2, t1
 
 
@@ -633,7 +653,7 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
     v_bound2 = 0.0
     left = 0
     deferred = False  # the inactive particles still owe the second half kick of the last step
-    values, slots = pair_scratch(pairs.row_start)
+    values, slots, pair_row = pair_scratch(pairs.row_start)
     for _ in range(n_steps):
         row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch = pairs
         if sparse and left == 0:
@@ -658,7 +678,7 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
             pos_build[:, :] = pos
             box_build[:] = box
             rebuilds += 1
-            values, slots = pair_scratch(row_start)
+            values, slots, pair_row = pair_scratch(row_start)
             n_active = n  # the new pair slots are all evaluated once, then the active set is reselected
             left = 1
         if sparse and 2 * n_active < n:
@@ -676,7 +696,7 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
             gather(row_start, col_start, col_pair, pair_force, pair_torque, force, torque)
             f2, t1 = _kick(vel, omega, force, torque, kick_v, kick_w, keep, damped)
         else:
-            f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt,
+            f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt,
                                              gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
                                              force, torque, kick_v, kick_w, keep, damped, values, slots)
         done += 1
