@@ -7,7 +7,8 @@ any contact at every step (the N = 2000 run of issue 3 at φ 0.83: 9 touching pa
 bench_lammps dilated to φ = 0.80 (no contacts), Gaussian velocities of rms ``--speed``, no spin,
 and times the same steps three ways on one core: jamstress with its default active-set stepping
 (exact), jamstress with ``active_window=0`` (every pair every step, the same bits), and LAMMPS
-gran/hertz/history. Prints particle-steps/s and the ratios. Not a test.
+gran/hertz/history. Prints the best round's particle-steps/s (wall clock; LAMMPS and both jamstress runs interleaved, round by
+round) and the ratios. Not a test.
 
     .venv/bin/python benchmarks/bench_gas.py [--n 2000] [--steps 20000]
 """
@@ -22,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 import jamstress as js  # noqa: E402
-from bench_engine import jamstress_steps_per_second  # noqa: E402
+from bench_engine import interleaved, jamstress_rates, source_commit  # noqa: E402
 from bench_lammps import DEFAULT_CONTACT, lammps_steps_per_second, make_dense_packing  # noqa: E402
 
 
@@ -47,19 +48,22 @@ def main(argv=None):
     gas = cold_gas(a.n, a.phi, a.speed)
     model = js.HertzMindlin(kn=c["kn"], kt=c["kt"], gamma_n=c["gamma_n"], gamma_t=c["gamma_t"], mu=c["mu"],
                             tangential_damping=bool(c["dampflag"]), lever_arm="lammps")
-    print(f"N = {a.n}, φ = {gas.packing_fraction:.3f}, rms speed {a.speed:g}, {a.steps} steps, best of "
-          f"{a.repeats}, 1 core, load average {os.getloadavg()[0]:.2f}")
-    args = (gas, model, c["dt"], a.steps, a.skin, 1)
-    sparse = max(jamstress_steps_per_second(*args)[0] for _ in range(a.repeats))
-    plain = max(jamstress_steps_per_second(*args, active_window=0)[0] for _ in range(a.repeats))
+    print(f"N = {a.n}, φ = {gas.packing_fraction:.3f}, rms speed {a.speed:g}, {a.steps} steps, {a.repeats} "
+          f"interleaved rounds, 1 core, load average {os.getloadavg()[0]:.2f}, jamstress at {source_commit()}")
     common = dict(kn=c["kn"], kt=c["kt"], gamma_n=c["gamma_n"], gamma_t=c["gamma_t"], mu=c["mu"],
                   dampflag=c["dampflag"], dt=c["dt"], n_steps=a.steps, skin=a.skin, threads=None)
-    lammps = max(lammps_steps_per_second(gas.box, gas.positions, gas.radii, velocities=gas.velocities, **common)
-                 for _ in range(a.repeats))
+    lammps, runs = interleaved(
+        lambda: (lammps_steps_per_second(gas.box, gas.positions, gas.radii, velocities=gas.velocities, **common),),
+        {"sparse": lambda: jamstress_rates(gas, model, c["dt"], a.steps, skin=a.skin, threads=1),
+         "plain": lambda: jamstress_rates(gas, model, c["dt"], a.steps, skin=a.skin, threads=1, active_window=0)},
+        a.repeats)
+    best = {name: max(r[0] for r in rates) for name, rates in runs.items()}
+    anchor = max(r[0] for r in lammps)
     print(f"{'code':44s} {'particle-steps/s':>17s} {'vs LAMMPS':>10s}")
-    for name, rate in ((f"jamstress, active-set stepping (window {js.simulation.ACTIVE_WINDOW})", sparse),
-                       ("jamstress, every pair every step", plain), ("LAMMPS gran/hertz/history", lammps)):
-        print(f"{name:44s} {rate:17.3e} {rate / lammps:10.2f}")
+    for name, rate in ((f"jamstress, active-set stepping (window {js.simulation.ACTIVE_WINDOW})", best["sparse"]),
+                       ("jamstress, every pair every step", best["plain"]), ("LAMMPS gran/hertz/history", anchor)):
+        print(f"{name:44s} {rate:17.3e} {rate / anchor:10.2f}")
+    sparse, plain = best["sparse"], best["plain"]
     print(f"active-set stepping / plain loop: {sparse / plain:.2f}")
 
 

@@ -100,79 +100,6 @@ def _pair_forces_impl(pos, vel, omega, radii, mass, box, row_start, partner, spr
             spring[k, 1] = sy
 
 
-BLOCK_ROWS = 64  # rows per block of the threaded vectorised pair pass
-
-
-@numba.njit(parallel=True, cache=True, error_model="numpy")
-def pair_forces_blocked(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, gamma_n, gamma_t, mu,
-                        lever, dt, pair_force, pair_torque, touch):
-    """``pair_forces`` of a step (history updated), threaded over blocks of BLOCK_ROWS rows: each block
-    packs its touching pairs and runs the inlined contact law over them (vectorised, as the serial
-    dense kernel does); the same values in the same slots, so the same bits as ``pair_forces``."""
-    n = pos.shape[0]
-    lx = box[0]
-    ly = box[1]
-    for block in prange((n + BLOCK_ROWS - 1) // BLOCK_ROWS):
-        first = block * BLOCK_ROWS
-        last = min(n, first + BLOCK_ROWS)
-        width = row_start[last] - row_start[first]
-        values = np.empty((12, width))
-        slots = np.empty(width, np.int64)
-        m = 0
-        for i in range(first, last):
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            ri = radii[i]
-            for k in range(row_start[i], row_start[i + 1]):
-                j = partner[k]
-                dx = _min_image(xi - pos[j, 0], lx)
-                dy = _min_image(yi - pos[j, 1], ly)
-                radsum = ri + radii[j]
-                if dx * dx + dy * dy >= radsum * radsum:  # apart: what the pair law returns
-                    touch[k] = False
-                    pair_force[k, 0] = 0.0
-                    pair_force[k, 1] = 0.0
-                    spring[k, 0] = 0.0
-                    spring[k, 1] = 0.0
-                    pair_torque[k, 0] = 0.0
-                    pair_torque[k, 1] = 0.0
-                    continue
-                values[0, m] = dx
-                values[1, m] = dy
-                values[2, m] = vel[i, 0] - vel[j, 0]
-                values[3, m] = vel[i, 1] - vel[j, 1]
-                values[4, m] = omega[i]
-                values[5, m] = omega[j]
-                values[6, m] = ri
-                values[7, m] = radii[j]
-                values[8, m] = mass[i]
-                values[9, m] = mass[j]
-                values[10, m] = spring[k, 0]
-                values[11, m] = spring[k, 1]
-                slots[m] = k
-                m += 1
-        for q in range(m):
-            _, fx, fy, ti, tj, sx, sy = pair_law_inline(
-                values[0, q], values[1, q], values[2, q], values[3, q], values[4, q], values[5, q], values[6, q],
-                values[7, q], values[8, q], values[9, q], values[10, q], values[11, q],
-                kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
-            values[0, q] = fx
-            values[1, q] = fy
-            values[2, q] = ti
-            values[3, q] = tj
-            values[4, q] = sx
-            values[5, q] = sy
-        for q in range(m):
-            k = slots[q]
-            touch[k] = True
-            pair_force[k, 0] = values[0, q]
-            pair_force[k, 1] = values[1, q]
-            pair_torque[k, 0] = values[2, q]
-            pair_torque[k, 1] = values[3, q]
-            spring[k, 0] = values[4, q]
-            spring[k, 1] = values[5, q]
-
-
 def _gather_impl(row_start, col_start, col_pair, pair_force, pair_torque, force, torque):
     """Per-particle sums over partners in ascending index order: force (N,2), torque (N,)."""
     n = force.shape[0]
@@ -221,8 +148,8 @@ def _kick_drift_impl(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_bui
     return worst
 
 
-PAIR_BLOCK = 128  # listed pairs per vectorised block of the serial dense kernel (its scratch stays in L1; measured)
-_U = np.uint64  # index type of the serial dense kernel (see there)
+PAIR_BLOCK = 128  # listed pairs per vectorised block of the dense kernels (the scratch stays in L1; measured)
+_U = np.uint64  # index type of the dense kernels (see ``_law_on_block``)
 
 
 @numba.njit(cache=True)
@@ -237,25 +164,164 @@ def pair_scratch(row_start):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _law_on_block(x, v, omega, radii, mass, lx, ly, pair_row, partner, xi, touch, first, last,
+                  kn, kt, gamma_n, gamma_t, mu, lever, dt, val, slot):
+    """The contact law over the listed pairs first..last-1 (≤ PAIR_BLOCK of them), history updated.
+
+    x, v (2N,) and xi (2P,) are flat views of positions, velocities and springs; ``val`` (18 C,)
+    and ``slot`` (4 C,) flat scratch with C = PAIR_BLOCK, used as rows of C columns. Stages:
+    (a) every pair is tested for contact without a branch: its (dx, dy) go to rows 0–1 of ``val``
+    and its (k, i, j) to rows 0–2 of ``slot`` at the next free column, which only a touching pair
+    keeps, while an apart pair's k goes to ``slot`` row 3 and ``touch[k]`` is set either way;
+    (a') the touching pairs' other inputs fill rows 2–11 (apart pairs cost no stores: a gas is
+    cheap); (b) the law runs over the packed columns (inlined, branch-free: LLVM vectorises it)
+    and writes (fx, fy, τ_i, τ_j, ξx, ξy) to rows 12–17. Returns (touching m, apart).
+
+    Arrays are indexed through flat views with unsigned indices: numba then emits no
+    negative-index wraparound and no shape or stride loads, and the loops keep their state in
+    registers instead of on the stack (the dense pass ran 30 % faster at N = 16000; same bits).
+    """
+    one = _U(1)
+    two = _U(2)
+    c = _U(PAIR_BLOCK)
+    m = _U(0)
+    apart = _U(0)
+    for pair in range(first, last):  # (a) m advances only for a touching pair
+        k = _U(pair)
+        i = _U(pair_row[k])
+        j = _U(partner[k])
+        dx = _min_image(x[two * i] - x[two * j], lx)
+        dy = _min_image(x[two * i + one] - x[two * j + one], ly)
+        radsum = radii[i] + radii[j]
+        touching = dx * dx + dy * dy < radsum * radsum
+        touch[k] = touching
+        val[m] = dx
+        val[c + m] = dy
+        slot[m] = pair
+        slot[c + m] = i
+        slot[two * c + m] = j
+        slot[_U(3) * c + apart] = pair
+        kept = _U(touching)
+        m += kept
+        apart += one - kept
+    for column in range(np.int64(m)):  # (a') the other inputs of the touching pairs
+        q = _U(column)
+        k = _U(slot[q])
+        i = _U(slot[c + q])
+        j = _U(slot[two * c + q])
+        val[_U(2) * c + q] = v[two * i] - v[two * j]
+        val[_U(3) * c + q] = v[two * i + one] - v[two * j + one]
+        val[_U(4) * c + q] = omega[i]
+        val[_U(5) * c + q] = omega[j]
+        val[_U(6) * c + q] = radii[i]
+        val[_U(7) * c + q] = radii[j]
+        val[_U(8) * c + q] = mass[i]
+        val[_U(9) * c + q] = mass[j]
+        val[_U(10) * c + q] = xi[two * k]
+        val[_U(11) * c + q] = xi[two * k + one]
+    for column in range(np.int64(m)):  # (b) the law over the packed columns
+        q = _U(column)
+        _, fx, fy, ti, tj, sx, sy = pair_law_inline(
+            val[q], val[c + q], val[_U(2) * c + q], val[_U(3) * c + q], val[_U(4) * c + q],
+            val[_U(5) * c + q], val[_U(6) * c + q], val[_U(7) * c + q], val[_U(8) * c + q],
+            val[_U(9) * c + q], val[_U(10) * c + q], val[_U(11) * c + q],
+            kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
+        val[_U(12) * c + q] = fx
+        val[_U(13) * c + q] = fy
+        val[_U(14) * c + q] = ti
+        val[_U(15) * c + q] = tj
+        val[_U(16) * c + q] = sx
+        val[_U(17) * c + q] = sy
+    return m, apart
+
+
+@numba.njit(parallel=True, cache=True)
+def _gather_and_kick(row_start, col_start, col_pair, pair_force, pair_torque, force, torque, vel, omega, kick_v,
+                     kick_w, keep, damped):
+    """``gather``, then each particle's second half kick (and, with ``damped``, v and ω times ``keep``),
+    in one threaded pass over the particles; returns (max |F|², max |τ|)."""
+    f2 = 0.0
+    t1 = 0.0
+    for p in prange(force.shape[0]):
+        fx = 0.0
+        fy = 0.0
+        tq = 0.0
+        for q in range(col_start[p], col_start[p + 1]):  # partners i < p
+            k = col_pair[q]
+            fx -= pair_force[k, 0]
+            fy -= pair_force[k, 1]
+            tq += pair_torque[k, 1]
+        for k in range(row_start[p], row_start[p + 1]):  # partners j > p
+            fx += pair_force[k, 0]
+            fy += pair_force[k, 1]
+            tq += pair_torque[k, 0]
+        force[p, 0] = fx
+        force[p, 1] = fy
+        torque[p] = tq
+        vel[p, 0] += kick_v[p] * fx
+        vel[p, 1] += kick_v[p] * fy
+        omega[p] += kick_w[p] * tq
+        if damped:
+            vel[p, 0] *= keep
+            vel[p, 1] *= keep
+            omega[p] *= keep
+        f2 = max(f2, fx * fx + fy * fy)
+        t1 = max(t1, abs(tq))
+    return f2, t1
+
+
+@numba.njit(parallel=True, cache=True, error_model="numpy")
+def pair_forces_blocked(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt, gamma_n, gamma_t, mu,
+                        lever, dt, pair_force, pair_torque, touch):
+    """``pair_forces`` of a step (history updated), threaded over blocks of PAIR_BLOCK listed pairs, each
+    through ``_law_on_block``: the same values in the same slots, so the same bits as ``pair_forces``."""
+    x = pos.reshape(-1)
+    v = vel.reshape(-1)
+    xi = spring.reshape(-1)
+    fp = pair_force.reshape(-1)
+    tp = pair_torque.reshape(-1)
+    one = _U(1)
+    two = _U(2)
+    c = _U(PAIR_BLOCK)
+    n_pairs = partner.shape[0]
+    for block in prange((n_pairs + PAIR_BLOCK - 1) // PAIR_BLOCK):
+        val = np.empty(18 * PAIR_BLOCK)
+        slot = np.empty(4 * PAIR_BLOCK, np.int64)
+        first = block * PAIR_BLOCK
+        m, apart = _law_on_block(x, v, omega, radii, mass, box[0], box[1], pair_row, partner, xi, touch, first,
+                                 min(first + PAIR_BLOCK, n_pairs), kn, kt, gamma_n, gamma_t, mu, lever, dt, val, slot)
+        for column in range(np.int64(m)):
+            q = _U(column)
+            k = _U(slot[q])
+            fp[two * k] = val[_U(12) * c + q]
+            fp[two * k + one] = val[_U(13) * c + q]
+            tp[two * k] = val[_U(14) * c + q]
+            tp[two * k + one] = val[_U(15) * c + q]
+            xi[two * k] = val[_U(16) * c + q]
+            xi[two * k + one] = val[_U(17) * c + q]
+        for column in range(np.int64(apart)):
+            k = _U(slot[_U(3) * c + _U(column)])
+            fp[two * k] = 0.0
+            fp[two * k + one] = 0.0
+            tp[two * k] = 0.0
+            tp[two * k + one] = 0.0
+            xi[two * k] = 0.0
+            xi[two * k + one] = 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt, gamma_n,
                             gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
                             keep, damped, values, slots):
     """Serial dense pass: pair forces scattered to both particles, then every particle's second half kick.
 
-    The listed pairs k = (pair_row[k], partner[k]) run in ascending k, in blocks of C = PAIR_BLOCK
-    pairs. Per block: (a) every pair is tested for contact without a branch: its inputs go to
-    ``values`` rows 0–11 and its (k, i, j) to ``slots`` rows 0–2 at the next free column, which
-    only a touching pair keeps, while an apart pair's k goes to row 3; (b) the contact law runs
-    over the packed pairs (inlined, branch-free: LLVM vectorises it); (c) the results are scattered
-    in pair order, and the apart pairs get the zeros the law would return. Particle p receives its
-    pairs (i, p), i < p, in ascending i before its own row adds (p, j), j > p, in ascending j: the
-    same sums, bit for bit, as ``gather``. Per-pair torques are not stored (only the threaded
-    gather reads them). With ``damped``, each kicked v and ω is multiplied by ``keep`` = e^{−γ dt}.
-    Returns (max |F|², max |τ|).
-
-    The arrays are indexed through 1D views with unsigned indices: numba then emits no
-    negative-index wraparound and no shape or stride loads, and the loops keep their state in
-    registers instead of on the stack (30 % faster at N = 16000, measured; the same bits).
+    The listed pairs k = (pair_row[k], partner[k]) run in ascending k, in blocks of PAIR_BLOCK
+    through ``_law_on_block`` (``values``, ``slots`` its scratch); each block's results are
+    scattered in pair order, and its apart pairs get the zeros the law would return. Particle p
+    receives its pairs (i, p), i < p, in ascending i before its own row adds (p, j), j > p, in
+    ascending j: the same sums, bit for bit, as ``gather``. Per-pair torques are not stored (only
+    the threaded gather reads them). With ``damped``, each kicked v and ω is multiplied by
+    ``keep`` = e^{−γ dt}. Returns (max |F|², max |τ|).
     """
     n = pos.shape[0]
     n_pairs = partner.shape[0]
@@ -269,56 +335,11 @@ def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner
     one = _U(1)
     two = _U(2)
     c = _U(PAIR_BLOCK)
-    lx = box[0]
-    ly = box[1]
     f[:] = 0.0
     torque[:] = 0.0
     for first in range(0, n_pairs, PAIR_BLOCK):
-        m = _U(0)
-        apart = _U(0)
-        for pair in range(first, min(first + PAIR_BLOCK, n_pairs)):  # (a) pack; m advances if touching
-            k = _U(pair)
-            i = _U(pair_row[k])
-            j = _U(partner[k])
-            dx = _min_image(x[two * i] - x[two * j], lx)
-            dy = _min_image(x[two * i + one] - x[two * j + one], ly)
-            ri = radii[i]
-            rj = radii[j]
-            radsum = ri + rj
-            touching = dx * dx + dy * dy < radsum * radsum
-            touch[k] = touching
-            val[m] = dx
-            val[c + m] = dy
-            val[_U(2) * c + m] = v[two * i] - v[two * j]
-            val[_U(3) * c + m] = v[two * i + one] - v[two * j + one]
-            val[_U(4) * c + m] = omega[i]
-            val[_U(5) * c + m] = omega[j]
-            val[_U(6) * c + m] = ri
-            val[_U(7) * c + m] = rj
-            val[_U(8) * c + m] = mass[i]
-            val[_U(9) * c + m] = mass[j]
-            val[_U(10) * c + m] = xi[two * k]
-            val[_U(11) * c + m] = xi[two * k + one]
-            slot[m] = pair
-            slot[c + m] = i
-            slot[two * c + m] = j
-            slot[_U(3) * c + apart] = pair
-            kept = _U(touching)
-            m += kept
-            apart += one - kept
-        for column in range(np.int64(m)):  # (b) the law over the packed pairs
-            q = _U(column)
-            _, fx, fy, ti, tj, sx, sy = pair_law_inline(
-                val[q], val[c + q], val[_U(2) * c + q], val[_U(3) * c + q], val[_U(4) * c + q],
-                val[_U(5) * c + q], val[_U(6) * c + q], val[_U(7) * c + q], val[_U(8) * c + q],
-                val[_U(9) * c + q], val[_U(10) * c + q], val[_U(11) * c + q],
-                kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
-            val[_U(12) * c + q] = fx
-            val[_U(13) * c + q] = fy
-            val[_U(14) * c + q] = ti
-            val[_U(15) * c + q] = tj
-            val[_U(16) * c + q] = sx
-            val[_U(17) * c + q] = sy
+        m, apart = _law_on_block(x, v, omega, radii, mass, box[0], box[1], pair_row, partner, xi, touch, first,
+                                 min(first + PAIR_BLOCK, n_pairs), kn, kt, gamma_n, gamma_t, mu, lever, dt, val, slot)
         for column in range(np.int64(m)):  # (c) scatter in pair order
             q = _U(column)
             k = _U(slot[q])
@@ -358,23 +379,6 @@ def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner
     return f2, t1
 
 
-def _kick_impl(vel, omega, force, torque, kick_v, kick_w, keep, damped):
-    """Second half kick, then (if ``damped``) v, ω times ``keep``; returns (max |F|², max |τ|)."""
-    f2 = 0.0
-    t1 = 0.0
-    for p in prange(vel.shape[0]):
-        vel[p, 0] += kick_v[p] * force[p, 0]
-        vel[p, 1] += kick_v[p] * force[p, 1]
-        omega[p] += kick_w[p] * torque[p]
-        if damped:
-            vel[p, 0] *= keep
-            vel[p, 1] *= keep
-            omega[p] *= keep
-        f2 = max(f2, force[p, 0] * force[p, 0] + force[p, 1] * force[p, 1])
-        t1 = max(t1, abs(torque[p]))
-    return f2, t1
-
-
 # each kernel twice: threaded (prange over the numba thread pool) and serial (no parallel-region
 # overhead, the better choice for small systems or one thread); both give the same bits
 pair_forces = njit_variant(_pair_forces_impl, "pair_forces", parallel=True)
@@ -383,12 +387,11 @@ gather = njit_variant(_gather_impl, "gather", parallel=True)
 gather_serial = njit_variant(_gather_impl, "gather_serial")
 _kick_drift = njit_variant(_kick_drift_impl, "_kick_drift", parallel=True)
 _kick_drift_serial = njit_variant(_kick_drift_impl, "_kick_drift_serial")
-_kick = njit_variant(_kick_impl, "_kick", parallel=True)
 
 
 @numba.njit(cache=True)
 def _kick_some(vel, omega, force, torque, kick_v, kick_w, keep, damped, members, count):
-    """``_kick`` for the particles members[:count] only; returns (max |F|², max |τ|, max |v + dt/2m F|²)
+    """The second half kick (and damping) of the particles members[:count] only; returns (max |F|², max |τ|, max |v + dt/2m F|²)
     over them, the last the squared speed of their next drift."""
     f2 = 0.0
     t1 = 0.0
@@ -691,10 +694,10 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
             if fastest > v_bound2:
                 left = 1
         elif parallel:
-            pair_forces_blocked(pos, vel, omega, radii, mass, box, row_start, partner, spring,
+            pair_forces_blocked(pos, vel, omega, radii, mass, box, pair_row, partner, spring,
                                 kn, kt, gamma_n, gamma_t, mu, lever, dt, pair_force, pair_torque, touch)
-            gather(row_start, col_start, col_pair, pair_force, pair_torque, force, torque)
-            f2, t1 = _kick(vel, omega, force, torque, kick_v, kick_w, keep, damped)
+            f2, t1 = _gather_and_kick(row_start, col_start, col_pair, pair_force, pair_torque, force, torque, vel,
+                                      omega, kick_v, kick_w, keep, damped)
         else:
             f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt,
                                              gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
