@@ -374,3 +374,54 @@ def test_sparse_stepping_gives_the_plain_loops_bits(at_rest, viscous_damping):
 def test_active_window_must_be_a_non_negative_integer():
     with pytest.raises(js.JamstressError, match="active_window"):
         js.Simulation(overlapping_packing(n=20), js.HertzMindlin(), dt=1e-4, active_window=-1)
+
+
+@pytest.mark.parametrize("n_pairs", [0, 1, 127, 128, 129, 256, 300])
+def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pairs):
+    """The serial dense pass and the threaded block pass, on a pair list cut to n_pairs listed pairs (around
+    multiples of PAIR_BLOCK = 128, and none at all), give the bits of the plain per-pair kernel + gather +
+    kick, and kick every particle, including those with no listed pair."""
+    from jamstress import engine, neighbors
+
+    assert engine.PAIR_BLOCK == 128
+    sim = js.Simulation(overlapping_packing(n=200, seed=5), js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.4),
+                        dt=5e-5, check_dt=False, threads=1)
+    sim.run(20)  # springs built up
+    s, q = sim.engine_state, sim.engine_state.pairs
+    assert q.partner.shape[0] > 300 and q.touch[:300].any() and not q.touch[:300].all()
+    row_start = np.minimum(q.row_start, n_pairs)
+    partner = q.partner[:n_pairs].copy()
+    col_start, col_pair = neighbors.transpose_pairs(row_start, partner)
+    law = sim._law
+    kn, kt, gn, gt, mu, lever, dt = law
+
+    def fresh():
+        return (s.vel.copy(), s.omega.copy(), q.spring[:n_pairs].copy(), np.zeros((n_pairs, 2)),
+                np.zeros((n_pairs, 2)), np.zeros(n_pairs, np.bool_), np.zeros_like(s.force), np.zeros_like(s.torque))
+
+    vel, omega, spring, pf, pt, touch, force, torque = ref = fresh()
+    engine.pair_forces_serial(s.pos, vel, omega, s.radii, s.mass, s.box, row_start, partner, spring, kn, kt, gn, gt,
+                              mu, lever, dt, True, pf, pt, touch)
+    engine.gather_serial(row_start, col_start, col_pair, pf, pt, force, torque)
+    vel += s.kick_v[:, None] * force
+    omega += s.kick_w * torque
+
+    values, slots, pair_row = engine.pair_scratch(row_start)
+    vel2, omega2, spring2, pf2, _, touch2, force2, torque2 = serial = fresh()
+    f2, t1 = engine._forces_and_kick_serial(s.pos, vel2, omega2, s.radii, s.mass, s.box, pair_row, partner, spring2,
+                                            kn, kt, gn, gt, mu, lever, dt, pf2, touch2, force2, torque2, s.kick_v,
+                                            s.kick_w, 1.0, False, values, slots)
+    for a, b in zip(ref, serial):
+        if a is not pt:
+            assert a.tobytes() == b.tobytes()
+    assert f2 == np.max(np.sum(force**2, axis=1)) and t1 == np.abs(torque).max()
+
+    _, _, spring3, pf3, pt3, touch3, _, _ = threaded = fresh()
+    engine.pair_forces_blocked(s.pos, s.vel, s.omega, s.radii, s.mass, s.box, pair_row, partner, spring3, kn, kt, gn,
+                               gt, mu, lever, dt, pf3, pt3, touch3)
+    for a, b in zip((spring, pf, pt, touch), (spring3, pf3, pt3, touch3)):
+        assert a.tobytes() == b.tobytes()
+    if n_pairs == 0:
+        assert np.array_equal(vel2, s.vel) and not np.any(force2)
+    else:
+        assert np.any(force2) and np.any(vel2 != s.vel)
