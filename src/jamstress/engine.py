@@ -239,31 +239,40 @@ def _law_on_block(x, v, omega, radii, mass, lx, ly, pair_row, partner, xi, touch
 def _gather_and_kick(row_start, col_start, col_pair, pair_force, pair_torque, force, torque, vel, omega, kick_v,
                      kick_w, keep, damped):
     """``gather``, then each particle's second half kick (and, with ``damped``, v and ω times ``keep``),
-    in one threaded pass over the particles; returns (max |F|², max |τ|)."""
+    in one threaded pass over the particles (flat views, unsigned indices: see ``_law_on_block``);
+    returns (max |F|², max |τ|)."""
+    fp = pair_force.reshape(-1)
+    tp = pair_torque.reshape(-1)
+    f = force.reshape(-1)
+    v = vel.reshape(-1)
+    one = _U(1)
+    two = _U(2)
     f2 = 0.0
     t1 = 0.0
-    for p in prange(force.shape[0]):
+    for particle in prange(force.shape[0]):
+        p = _U(particle)
         fx = 0.0
         fy = 0.0
         tq = 0.0
-        for q in range(col_start[p], col_start[p + 1]):  # partners i < p
-            k = col_pair[q]
-            fx -= pair_force[k, 0]
-            fy -= pair_force[k, 1]
-            tq += pair_torque[k, 1]
-        for k in range(row_start[p], row_start[p + 1]):  # partners j > p
-            fx += pair_force[k, 0]
-            fy += pair_force[k, 1]
-            tq += pair_torque[k, 0]
-        force[p, 0] = fx
-        force[p, 1] = fy
+        for entry in range(col_start[p], col_start[p + one]):  # partners i < p
+            k = _U(col_pair[_U(entry)])
+            fx -= fp[two * k]
+            fy -= fp[two * k + one]
+            tq += tp[two * k + one]
+        for pair in range(row_start[p], row_start[p + one]):  # partners j > p
+            k = _U(pair)
+            fx += fp[two * k]
+            fy += fp[two * k + one]
+            tq += tp[two * k]
+        f[two * p] = fx
+        f[two * p + one] = fy
         torque[p] = tq
-        vel[p, 0] += kick_v[p] * fx
-        vel[p, 1] += kick_v[p] * fy
+        v[two * p] += kick_v[p] * fx
+        v[two * p + one] += kick_v[p] * fy
         omega[p] += kick_w[p] * tq
         if damped:
-            vel[p, 0] *= keep
-            vel[p, 1] *= keep
+            v[two * p] *= keep
+            v[two * p + one] *= keep
             omega[p] *= keep
         f2 = max(f2, fx * fx + fy * fy)
         t1 = max(t1, abs(tq))
