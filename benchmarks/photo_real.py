@@ -23,7 +23,7 @@ from jamstress.io import force_balance
 from jamstress.photoelastic.commands import save_solution
 from jamstress.photoelastic.detect import detect_packing
 from jamstress.photoelastic.images import read_image
-from jamstress.photoelastic.solve import solve
+from jamstress.photoelastic import solve
 
 
 def main():

@@ -9,7 +9,7 @@ photographs. Conventions: docs/photoelastic.md and ``jamstress.photoelastic.forw
 from .forward import Loads, apply_psf, image_shape, pixel_owners, render, rim_loads, stress_difference
 from .detect import Detection, detect_disks, detect_packing
 from .images import read_image, write_image
-from .solve import Solution, solve
+from .inversion import Solution, solve
 from .gsquared import G2Calibration, calibrate_g2, disk_g2, gradient_squared
 
 __all__ = ["Detection", "detect_disks", "detect_packing", "read_image", "write_image", "Solution", "solve", "G2Calibration", "calibrate_g2", "disk_g2", "gradient_squared", "Loads", "apply_psf", "image_shape", "pixel_owners", "render", "rim_loads", "stress_difference"]

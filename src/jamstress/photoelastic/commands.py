@@ -28,7 +28,7 @@ def solve_command(image_file, out, *, ppu: float | None, f_sigma: float, packing
                   radii_px=None, contact_g2: float | None = None) -> str:
     """Solve an image for contact forces; geometry from ``packing_file`` or detected in ``normal_file``."""
     from .images import read_image
-    from .solve import solve
+    from .inversion import solve
 
     if (packing_file is None) == (normal_file is None):
         raise JamstressError("solve: give exactly one of --packing (known geometry) or --normal (detect the disks)")

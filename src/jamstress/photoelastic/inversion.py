@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -62,6 +62,8 @@ class DiskProblem:
     data: np.ndarray         # (Q,) image values at the fit pixels
     shape: tuple             # patch shape
     guess: float | None      # G² estimate of the mean normal force, or None
+    starts: list | None = None   # explicit starting points (the refinement pass), or None: the scan
+    vary: np.ndarray | None = None  # loads the refinement's sweeps may move (bool (K,)), or None
 
 
 @dataclass
@@ -87,7 +89,14 @@ class SolveOptions:
     margin_px: float | None = None
     max_fringes: float = 6.0
     starts: int = 2
-    scan_points: int = 16
+    scan_step: float = 0.1
+    scan_patterns: int = 24
+    start_separation: float = 0.1
+    scan_subsample: int = 3
+    sweeps: int = 0
+    refine_passes: int = 3
+    refit_factor: float = 1.5
+    refit_floor: float = 0.01
     tolerance: float = 1e-6
     pixel_stride: int = 1
 
@@ -235,7 +244,8 @@ def _fit_disk(prob: DiskProblem, opts: SolveOptions) -> DiskFit:
     best = None
     lower = np.full(npar, -np.inf)
     lower[0::2] = 0.0
-    for x0 in _starts(prob, opts, phase, bal, f_one):
+    for x0 in (_starts(prob, opts, phase, bal, f_one) if prob.starts is None
+               else _refit_starts(prob, opts, phase, bal, f_one)):
         # Levenberg–Marquardt (MINPACK) first: a few QR steps; the trust-region reflective method
         # with the bound f_n >= 0 only when LM ends on a pulling contact
         out = least_squares(fun, x0, jac=jac, method="lm", x_scale=np.full(npar, f_one), xtol=opts.tolerance,
@@ -283,39 +293,116 @@ def _balanced_directions(prob: DiskProblem, count: int) -> np.ndarray:
     return np.array(out)
 
 
+def _stress_basis(xs, ys, offsets, basis):
+    """(P, 2K) matrices GA, GB with σxx − σyy = GA p and σxy = GB p at pixels (xs, ys) (relative
+    to the centre) for the parameters p (normal, tangential component per load; as ``disk_model``)."""
+    dx = xs[:, None] - offsets[None, :, 0]
+    dy = ys[:, None] - offsets[None, :, 1]
+    r2 = dx * dx + dy * dy
+    q = -(2.0 / math.pi) / (r2 * r2)
+    d = dx * dx - dy * dy
+    ax, ay = q * dx * d, q * dy * d
+    bx, by = q * dx * dx * dy, q * dx * dy * dy
+    nk = offsets.shape[0]
+    ga = np.empty((xs.shape[0], 2 * nk))
+    gb = np.empty((xs.shape[0], 2 * nk))
+    for m in range(2):
+        ga[:, m::2] = ax * basis[None, :, m, 0] + ay * basis[None, :, m, 1]
+        gb[:, m::2] = bx * basis[None, :, m, 0] + by * basis[None, :, m, 1]
+    return ga, gb
+
+
+def scan_levels(max_fringes: float, step: float) -> np.ndarray:
+    """Mean normal loads of the scan, in units of F_1: geometric from 0.02 to 0.5, then every ``step``."""
+    high = np.arange(0.5, max_fringes + 0.5 * step, step)
+    return np.concatenate([np.geomspace(0.02, 0.5, 6)[:-1], high])
+
+
+def _scan_costs(ga, gb, data, balance, params, phase, bright) -> np.ndarray:
+    """Cost (pixels, PSF left out, plus balance rows) of each row of ``params`` (C, n), the stress
+    being σxx − σyy = ga p and σxy = gb p at the scan pixels."""
+    costs = np.empty(params.shape[0])
+    batch = max(1, 2_000_000 // max(1, data.shape[0]))
+    for b0 in range(0, params.shape[0], batch):
+        x = params[b0:b0 + batch].T
+        ds = np.sqrt((ga @ x) ** 2 + 4.0 * (gb @ x) ** 2)
+        model = np.cos(phase * ds) ** 2 if bright else np.sin(phase * ds) ** 2
+        res = model - data[:, None]
+        bx = balance @ x
+        costs[b0:b0 + batch] = np.einsum("pc,pc->c", res, res) + np.einsum("bc,bc->c", bx, bx)
+    return costs
+
+
+def _scanner(prob: DiskProblem, opts: SolveOptions, phase: float, bal: np.ndarray, normal_only: bool):
+    """cost(params (C, n)) on every ``scan_subsample``-th fit pixel, PSF left out; n = K normal loads
+    (``normal_only``) or the 2K parameters."""
+    sub = prob.fit_index[::opts.scan_subsample]
+    ga, gb = _stress_basis(prob.xs[sub], prob.ys[sub], prob.offsets, prob.basis)
+    data = prob.data[::opts.scan_subsample]
+    balance = bal * math.sqrt(data.shape[0] / prob.fit_index.shape[0])  # weigh as on all pixels
+    if normal_only:
+        ga, gb, balance = ga[:, 0::2], gb[:, 0::2], balance[:, 0::2]
+    return lambda params: _scan_costs(ga, gb, data, balance, params, phase, opts.bright_field)
+
+
+def _sweep(cost, x, columns, grid, passes):
+    """``passes`` rounds of one-coordinate scans: each column of ``x`` in ``columns`` in turn takes
+    the value of ``grid`` with the lowest cost, the others held."""
+    x = x.copy()
+    for _ in range(passes):
+        for k in columns:
+            trial = np.repeat(x[None, :], grid.shape[0], axis=0)
+            trial[:, k] = grid
+            x[k] = grid[int(np.argmin(cost(trial)))]
+    return x
+
+
+def _refit_starts(prob: DiskProblem, opts: SolveOptions, phase: float, bal: np.ndarray, f_one: float) -> list:
+    """The refinement's starts: the given points, and each with its ``vary`` normal loads swept
+    (``sweeps`` rounds, at least one) over 0 … 1.5 max_fringes F_1."""
+    out = [np.array(x, dtype=float) for x in prob.starts]
+    columns = 2 * np.nonzero(prob.vary)[0] if prob.vary is not None else np.zeros(0, np.int64)
+    if columns.size:
+        cost = _scanner(prob, opts, phase, bal, normal_only=False)
+        grid = f_one * np.arange(0.0, 1.5 * opts.max_fringes + 0.5 * opts.scan_step, opts.scan_step)
+        out += [_sweep(cost, x, columns, grid, max(1, opts.sweeps)) for x in out]
+    return out
+
+
 def _starts(prob: DiskProblem, opts: SolveOptions, phase: float, bal: np.ndarray, f_one: float) -> list:
-    """Starting points: a coarse scan (every 3rd fit pixel, PSF left out) over balanced normal-force
-    patterns x uniform scales from 0.02 to ``max_fringes`` fringes; the ``starts`` best, and the G² guess."""
+    """Starting points from a scan of the cost (every ``scan_subsample``-th fit pixel, PSF left out):
+
+    1. balanced normal-force patterns x mean loads ``scan_levels(max_fringes, scan_step)``;
+    2. the ``starts`` best that lie in different basins (max |Δp| > ``start_separation`` F_1);
+    3. each refined by ``sweeps`` rounds of one-contact scans: every normal load in turn over
+       0 … 1.5 max_fringes F_1 in steps of ``scan_step`` F_1, the others held;
+    and the G² guess. The stress is linear in the loads: each batch of candidates is two matrix products."""
     nk = prob.offsets.shape[0]
-    sub = prob.fit_index[::3]
-    nopsf = np.ones(1)
-    directions = _balanced_directions(prob, 24)
-    levels = f_one * np.geomspace(0.02, opts.max_fringes, opts.scan_points)
-    candidates, costs = [], []
-    scale = math.sqrt(3.0)  # the balance rows weigh as on the full pixel set
-    for f in directions:
-        for s in levels:
-            x = np.zeros(2 * nk)
-            x[0::2] = s * f
-            res, _ = K.patch_residual(x, prob.xs, prob.ys, prob.own_rows, prob.own_cols, sub,
-                                      prob.data[::3], prob.offsets, prob.basis, phase, opts.bright_field, nopsf,
-                                      prob.shape[0], prob.shape[1], 0.0, False)
-            b = bal @ x / scale
-            candidates.append(x)
-            costs.append(float(res @ res + b @ b))
-    order = np.argsort(costs, kind="stable")
+    cost = _scanner(prob, opts, phase, bal, normal_only=True)
+    directions = _balanced_directions(prob, opts.scan_patterns)
+    levels = f_one * scan_levels(opts.max_fringes, opts.scan_step)
+    normal = (levels[None, :, None] * directions[:, None, :]).reshape(-1, nk)
+    order = np.argsort(cost(normal), kind="stable")
     chosen = []
     for k in order:
-        x = candidates[k]
-        if all(np.abs(x - y).max() > 0.1 * f_one for y in chosen):
+        x = normal[k]
+        if all(np.abs(x - y).max() > opts.start_separation * f_one for y in chosen):
             chosen.append(x)
         if len(chosen) == opts.starts:
             break
+    if opts.sweeps > 0:
+        grid = f_one * np.arange(0.0, 1.5 * opts.max_fringes + 0.5 * opts.scan_step, opts.scan_step)
+        chosen = [_sweep(cost, x, range(nk), grid, opts.sweeps) for x in chosen]
+    out = []
+    for x in chosen:
+        p = np.zeros(2 * nk)
+        p[0::2] = x
+        out.append(p)
     if prob.guess is not None and prob.guess > 0:
         x = np.zeros(2 * nk)
         x[0::2] = prob.guess
-        chosen.append(x)
-    return chosen
+        out.append(x)
+    return out
 
 
 def _fit_chunk(args):
@@ -336,7 +423,8 @@ def _fit_chunk(args):
 def solve(image, packing: Packing, *, pixels_per_unit: float, f_sigma: float, psf_sigma: float = 0.0,
           bright_field: bool = False, balance_weight: float = 0.3, margin_px: float | None = None,
           max_fringes: float = 6.0, starts: int = 2, pixel_stride: int = 1, tolerance: float = 1e-6,
-          g2_calibration=None, workers: int = 1, progress=None, chunk: int = 8) -> Solution:
+          g2_calibration=None, refine_passes: int = 3, workers: int = 1, progress=None,
+          chunk: int = 8) -> Solution:
     """Contact forces of ``packing`` fitted to ``image`` (module docstring).
 
     Uses only the packing's geometry (box, positions, radii, periodic), ``contacts.i/j`` and
@@ -350,6 +438,8 @@ def solve(image, packing: Packing, *, pixels_per_unit: float, f_sigma: float, ps
     pixel_stride    : fit only pixels whose row and column are multiples of it (2: 4x fewer, faster)
     tolerance       : least_squares' ftol, xtol and gtol
     g2_calibration  : a ``G2Calibration``; its estimate of each disk's load joins the starts
+    refine_passes   : rounds of refits of the disks left on a wrong fringe branch, started from their
+                      neighbours' fits (``_refine``; 0: none)
     workers         : processes (disks are independent: the result does not depend on it)
     progress        : callable(done, total) after each chunk of disks, or True for a progress bar
     """
@@ -360,13 +450,16 @@ def solve(image, packing: Packing, *, pixels_per_unit: float, f_sigma: float, ps
                         balance_weight=check_non_negative("balance_weight", balance_weight),
                         margin_px=None if margin_px is None else check_non_negative("margin_px", margin_px),
                         max_fringes=check_positive("max_fringes", max_fringes), starts=int(starts),
-                        pixel_stride=int(pixel_stride), tolerance=check_positive("tolerance", tolerance))
+                        pixel_stride=int(pixel_stride), tolerance=check_positive("tolerance", tolerance),
+                        refine_passes=int(refine_passes))
     if opts.starts < 1:
         raise fail("starts", starts, "need at least one start")
     if opts.pixel_stride < 1:
         raise fail("pixel_stride", pixel_stride, "must be an integer >= 1")
     if int(workers) < 1:
         raise fail("workers", workers, "need at least one worker")
+    if opts.refine_passes < 0:
+        raise fail("refine_passes", refine_passes, "must be an integer >= 0")
     img = check_image(image, packing, ppu)
     owners = pixel_owners(packing, ppu)
     guesses = None
@@ -380,8 +473,64 @@ def solve(image, packing: Packing, *, pixels_per_unit: float, f_sigma: float, ps
     problems = _disk_problems(img, packing, opts, owners, guesses)
     t0 = time.perf_counter()
     fits = _run(problems, opts, int(workers), progress, max(1, int(chunk)))
+    if opts.refine_passes:
+        fits = _refine(packing, problems, fits, opts, int(workers), max(1, int(chunk)))
     seconds = time.perf_counter() - t0
     return _assemble(packing, problems, fits, seconds, opts)
+
+
+def _refine(packing: Packing, problems: list, fits: list, opts: SolveOptions, workers: int, chunk: int) -> list:
+    """Wrong fringe branches, fixed from the neighbours: up to ``refine_passes`` rounds, refit each
+    disk whose rms pixel residual exceeds max(``refit_factor`` x the 10th percentile over the fitted
+    disks, ``refit_floor``) — a fit on a wrong branch leaves whole fringes unmatched — starting from
+    the forces its good neighbours found on the shared contacts (its own fit for wall contacts and
+    contacts with a bad neighbour, whose normal loads are then swept as in the scan). A refit
+    replaces the fit only when its pixel cost is lower; ``cpu_seconds`` and ``evaluations`` add up."""
+    m, mw = len(packing.contacts), len(packing.wall_contacts)
+    loads = rim_loads(packing, np.zeros((m, 2)), np.zeros((mw, 2)))
+    disk_of = np.repeat(np.arange(packing.n), np.diff(loads.start))
+    partner = np.full(disk_of.shape[0], -1, np.int64)
+    rows = {(int(c), int(sd)): r for r, (c, sd) in enumerate(zip(loads.source, loads.side)) if c >= 0}
+    for (c, sd), r in rows.items():
+        partner[r] = rows[(c, -sd)]
+    fits = list(fits)
+    tried = {}
+    for _ in range(opts.refine_passes):
+        rms = np.array([f.rms if f.forces.shape[0] and np.isfinite(f.rms) and not f.flags & FLAG_FEW_PIXELS
+                        else np.nan for f in fits])
+        fitted = np.isfinite(rms)
+        if fitted.sum() < 2:
+            break
+        threshold = max(opts.refit_factor * float(np.quantile(rms[fitted], 0.1)), opts.refit_floor)
+        good = fitted & (rms <= threshold)
+        force = np.concatenate([f.forces for f in fits]) if disk_of.shape[0] else np.zeros((0, 2))
+        refits = []
+        for d in np.nonzero(fitted & ~good)[0]:
+            prob = problems[d]
+            r = np.arange(loads.start[d], loads.start[d + 1])
+            informed = (partner[r] >= 0) & good[disk_of[np.maximum(partner[r], 0)]]
+            start_force = np.where(informed[:, None], -force[np.maximum(partner[r], 0)], force[r])
+            x = np.empty(2 * r.shape[0])
+            x[0::2] = np.einsum("kd,kd->k", start_force, prob.basis[:, 0])
+            x[1::2] = np.einsum("kd,kd->k", start_force, prob.basis[:, 1])
+            x[0::2] = np.maximum(x[0::2], 0.0)
+            if not informed.any() or (d in tried and np.allclose(tried[d], x)):
+                continue
+            tried[d] = x
+            refits.append(replace(prob, starts=[x], vary=~informed))
+        if not refits:
+            break
+        improved = 0
+        for new in _run(refits, opts, workers, None, chunk):
+            old = fits[new.index]
+            total_cpu, total_eval = old.cpu_seconds + new.cpu_seconds, old.evaluations + new.evaluations
+            if new.cost < old.cost:
+                fits[new.index] = new
+                improved += 1
+            fits[new.index].cpu_seconds, fits[new.index].evaluations = total_cpu, total_eval
+        if improved == 0:
+            break
+    return fits
 
 
 def _run(problems, opts, workers, progress, chunk):
