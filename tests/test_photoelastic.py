@@ -202,6 +202,46 @@ def test_round_trip_on_a_relaxed_packing():
     assert np.median(sol.residual[fitted]) == pytest.approx(0.02, rel=0.15)
 
 
+def test_refinement_puts_a_disk_on_a_wrong_branch_back_from_its_neighbours():
+    # a disk fitted on a wrong fringe branch (LM started at 2.5 x its true loads) stands out by its
+    # rms residual; the refinement refits it from its neighbours' forces and recovers the truth
+    import dataclasses
+
+    from jamstress.photoelastic import inversion as inv
+
+    packing = Packing.load(DATA / "photo_packing_n64.h5")
+    ppu = round(packing.box[0] * 40 / 0.7) / packing.box[0]
+    f_sigma = centre_fringes(packing).max() / 1.5
+    image = pe.render(packing, ppu, f_sigma, psf_sigma=1.0, noise=0.02, seed=5)
+    opts = inv.SolveOptions(pixels_per_unit=ppu, f_sigma=f_sigma, psf_sigma=1.0, pixel_stride=2)
+    problems = inv._disk_problems(image, packing, opts, pe.pixel_owners(packing, ppu), None)
+    fits = [inv.fit_disk(p, opts) for p in problems]
+    loads = pe.rim_loads(packing)
+    d = int(np.argmax(np.diff(loads.start)))  # the disk with the most contacts
+    true = loads.forces[loads.start[d]:loads.start[d + 1]]
+    x = np.empty(2 * len(true))
+    x[0::2] = 2.5 * np.einsum("kd,kd->k", true, problems[d].basis[:, 0])
+    x[1::2] = 2.5 * np.einsum("kd,kd->k", true, problems[d].basis[:, 1])
+    wrong = inv.fit_disk(dataclasses.replace(problems[d], starts=[x]), opts)
+    assert np.abs(wrong.forces - true).max() > 0.3 * np.abs(true).max()  # really on another branch
+    assert wrong.rms > 3 * np.median([f.rms for f in fits if np.isfinite(f.rms)])
+    fits[d] = wrong
+    fixed, stats = inv._refine(packing, problems, fits, opts, 1, 8)
+    assert stats["replaced"] >= 1
+    assert np.abs(fixed[d].forces - true).max() < 0.02 * np.abs(true).max()
+    assert fixed[d].rms < 1.2 * np.median([f.rms for f in fits if np.isfinite(f.rms)])
+    assert fixed[d].cpu_seconds > wrong.cpu_seconds  # the refit's time is counted
+    # a refit never raises a disk's cost
+    assert all(a.cost <= b.cost for a, b in zip(fixed, fits))
+
+
+def test_solve_is_the_function_and_inversion_the_module():
+    import types
+
+    assert callable(pe.solve) and isinstance(pe.inversion, types.ModuleType)
+    assert pe.solve is pe.inversion.solve
+
+
 def test_solve_does_not_depend_on_the_worker_count():
     packing = Packing.load(DATA / "photo_packing_n64.h5")
     ppu = round(packing.box[0] * 30 / 0.7) / packing.box[0]

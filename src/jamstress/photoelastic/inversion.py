@@ -12,9 +12,15 @@ over the disk's fit pixels: the pixels it owns at least ``margin_px`` inside its
 light of neighbours and the aliased fringes at the contacts stay out). F_1 = π R f_σ / 4 is the
 diametral load of one fringe at the centre; ``balance_weight`` w sets the soft force- and
 torque-balance rows. The PSF is modelled: the disk's own model image is blurred with the same
-Gaussian before it is compared. Fringe branches: the cost is scanned over uniform loads from
-0.02 to ``max_fringes`` fringes (and the G² estimate when a calibration is given); the best
-``starts`` scan minima each start a fit; the lowest final cost wins.
+Gaussian before it is compared. Fringe branches, in two steps:
+
+1. per disk, the cost is scanned (``_starts``) over force-balanced normal-load patterns x mean
+   loads from 0.02 F_1 to ``max_fringes`` F_1 (every 0.1 F_1 above 0.5); the best ``starts``
+   distinct scan points (and the G² estimate when a calibration is given) each start a fit; the
+   lowest final cost wins;
+2. across disks (``_refine``): a disk left on a wrong branch leaves whole fringes unmatched, so its
+   rms residual stands out; it is refitted from the forces its well-fitted neighbours found on the
+   shared contacts, its other loads swept one at a time, for up to ``refine_passes`` rounds.
 
 The two sides of a contact are reconciled by a weighted mean, F = (w_i F_i←j − w_j F_j←i)/(w_i + w_j)
 with w the inverse mean squared pixel residual of each disk's fit; their disagreement is kept.
@@ -358,15 +364,18 @@ def _sweep(cost, x, columns, grid, passes):
 
 
 def _refit_starts(prob: DiskProblem, opts: SolveOptions, phase: float, bal: np.ndarray, f_one: float) -> list:
-    """The refinement's starts: the given points, and each with its ``vary`` normal loads swept
-    (``sweeps`` rounds, at least one) over 0 … 1.5 max_fringes F_1."""
-    out = [np.array(x, dtype=float) for x in prob.starts]
+    """The refinement's start: the given point or, when some loads may vary, whichever of it and
+    its swept copy (its ``vary`` normal loads swept ``sweeps`` rounds, at least one, over
+    0 … 1.5 max_fringes F_1) has the lower scan cost."""
+    x = np.array(prob.starts[0], dtype=float)
     columns = 2 * np.nonzero(prob.vary)[0] if prob.vary is not None else np.zeros(0, np.int64)
-    if columns.size:
-        cost = _scanner(prob, opts, phase, bal, normal_only=False)
-        grid = f_one * np.arange(0.0, 1.5 * opts.max_fringes + 0.5 * opts.scan_step, opts.scan_step)
-        out += [_sweep(cost, x, columns, grid, max(1, opts.sweeps)) for x in out]
-    return out
+    if not columns.size:
+        return [x]
+    cost = _scanner(prob, opts, phase, bal, normal_only=False)
+    grid = f_one * np.arange(0.0, 1.5 * opts.max_fringes + 0.5 * opts.scan_step, opts.scan_step)
+    swept = _sweep(cost, x, columns, grid, max(1, opts.sweeps))
+    c = cost(np.stack([swept, x]))
+    return [swept if c[0] < c[1] else x]
 
 
 def _starts(prob: DiskProblem, opts: SolveOptions, phase: float, bal: np.ndarray, f_one: float) -> list:
@@ -473,10 +482,13 @@ def solve(image, packing: Packing, *, pixels_per_unit: float, f_sigma: float, ps
     problems = _disk_problems(img, packing, opts, owners, guesses)
     t0 = time.perf_counter()
     fits = _run(problems, opts, int(workers), progress, max(1, int(chunk)))
+    refine = {"rounds": 0, "refits": 0, "replaced": 0}
     if opts.refine_passes:
-        fits = _refine(packing, problems, fits, opts, int(workers), max(1, int(chunk)))
+        fits, refine = _refine(packing, problems, fits, opts, int(workers), max(1, int(chunk)))
     seconds = time.perf_counter() - t0
-    return _assemble(packing, problems, fits, seconds, opts)
+    sol = _assemble(packing, problems, fits, seconds, opts)
+    sol.info["refine"] = refine
+    return sol
 
 
 def _refine(packing: Packing, problems: list, fits: list, opts: SolveOptions, workers: int, chunk: int) -> list:
@@ -485,7 +497,8 @@ def _refine(packing: Packing, problems: list, fits: list, opts: SolveOptions, wo
     disks, ``refit_floor``) — a fit on a wrong branch leaves whole fringes unmatched — starting from
     the forces its good neighbours found on the shared contacts (its own fit for wall contacts and
     contacts with a bad neighbour, whose normal loads are then swept as in the scan). A refit
-    replaces the fit only when its pixel cost is lower; ``cpu_seconds`` and ``evaluations`` add up."""
+    replaces the fit only when its pixel cost is lower; ``cpu_seconds`` and ``evaluations`` add up.
+    Returns the fits and {"rounds", "refits", "replaced"}."""
     m, mw = len(packing.contacts), len(packing.wall_contacts)
     loads = rim_loads(packing, np.zeros((m, 2)), np.zeros((mw, 2)))
     disk_of = np.repeat(np.arange(packing.n), np.diff(loads.start))
@@ -495,6 +508,7 @@ def _refine(packing: Packing, problems: list, fits: list, opts: SolveOptions, wo
         partner[r] = rows[(c, -sd)]
     fits = list(fits)
     tried = {}
+    stats = {"rounds": 0, "refits": 0, "replaced": 0}
     for _ in range(opts.refine_passes):
         rms = np.array([f.rms if f.forces.shape[0] and np.isfinite(f.rms) and not f.flags & FLAG_FEW_PIXELS
                         else np.nan for f in fits])
@@ -520,6 +534,8 @@ def _refine(packing: Packing, problems: list, fits: list, opts: SolveOptions, wo
             refits.append(replace(prob, starts=[x], vary=~informed))
         if not refits:
             break
+        stats["rounds"] += 1
+        stats["refits"] += len(refits)
         improved = 0
         for new in _run(refits, opts, workers, None, chunk):
             old = fits[new.index]
@@ -528,9 +544,10 @@ def _refine(packing: Packing, problems: list, fits: list, opts: SolveOptions, wo
                 fits[new.index] = new
                 improved += 1
             fits[new.index].cpu_seconds, fits[new.index].evaluations = total_cpu, total_eval
+        stats["replaced"] += improved
         if improved == 0:
             break
-    return fits
+    return fits, stats
 
 
 def _run(problems, opts, workers, progress, chunk):
