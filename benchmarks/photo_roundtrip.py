@@ -88,14 +88,14 @@ def plot(rows_path, figure, before_path=None):
     ax[0].plot(n, [100 * r["median_rel_err_above_mean"] for r in rows], "o-", color="C0", label="median, |F| > <|F|>")
     ax[0].plot(n, [100 * r["p95_rel_err_above_mean"] for r in rows], "s--", color="C1",
                label="95th percentile, |F| > <|F|>")
-    ax[1].plot(n, [100 * r["ok_fraction"] for r in rows], "o-", color="C0", label="scan + neighbour refinement")
+    ax[1].plot(n, [100 * r["ok_fraction"] for r in rows], "o-", color="C0", label="fine scan + neighbour refinement")
     if before:
         nb = [r["fringes_max"] for r in before]
         ax[0].plot(nb, [100 * r["median_rel_err_above_mean"] for r in before], "o:", color="C0", mfc="none", alpha=0.6,
-                   label="before (scan only)")
+                   label="before: coarse scan only (fcc824c)")
         ax[0].plot(nb, [100 * r["p95_rel_err_above_mean"] for r in before], "s:", color="C1", mfc="none", alpha=0.6)
         ax[1].plot(nb, [100 * r["ok_fraction"] for r in before], "o:", color="C0", mfc="none", alpha=0.6,
-                   label="before (scan only)")
+                   label="before: coarse scan only (fcc824c)")
         ax[1].legend(fontsize=7)
     ax[0].axhline(1.0, color="k", lw=0.6, ls=":")
     ax[0].set(xlabel="fringes at the densest disk's centre", ylabel="|ΔF| / |F| (%)", yscale="log")

@@ -10,6 +10,8 @@ That frame is rendered (densest disk 1.5 fringes at its centre, 1 px PSF, 2 % no
 the PSF modelled, and both the true and the inverted frame are analysed like an experiment
 (jamstress.stress on walled packings: windowed S_P(k) on the analysis region, V_P(R) from
 circles inside it): S_P, V_P, ν and η from each and their ratios are printed and written as JSON.
+``python benchmarks/photo_walled_bias.py --plot OUT.json FIGURE.png`` draws S_P(k) and V_P(R), true and
+inverted, with their ratios.
 """
 
 import argparse
@@ -106,5 +108,37 @@ def main():
     print(json.dumps({k: v for k, v in out.items() if k not in ("k", "R", "S_true", "S_inverted", "V_true", "V_inverted")}))
 
 
+def plot(path, figure):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    d = json.load(open(path))
+    fig, ax = plt.subplots(2, 2, figsize=(8, 5), sharex="col", gridspec_kw={"height_ratios": [3, 1.3]})
+    for col, (x, a, b, label, xl) in enumerate([("k", "S_true", "S_inverted", "S_P(k)", "k"),
+                                                ("R", "V_true", "V_inverted", "V_P(R)", "R")]):
+        ax[0, col].loglog(d[x], d[a], "o-", ms=4, label="true forces")
+        ax[0, col].loglog(d[x], d[b], "x--", ms=5, label="inverted from the image")
+        ax[0, col].set(ylabel=label)
+        ax[0, col].legend(fontsize=7)
+        ax[1, col].semilogx(d[x], np.array(d[b]) / np.array(d[a]), "o-", ms=4, color="k")
+        ax[1, col].axhline(1.0, color="k", lw=0.5, ls=":")
+        ax[1, col].set(xlabel=xl, ylabel="inverted / true", ylim=(0.99, 1.01))
+        ax[1, col].xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    nu, nu_i, eta, eta_i = d["nu_true"], d["nu_inverted"], d["eta_true"], d["eta_inverted"]
+    fig.suptitle(f"N = {d['n']} walled frame, 1.5 fringes, 1 px PSF, 2 % noise, stride {d['stride']}: "
+                 f"ν {nu[0]:.3f}±{nu[1]:.3f} → {nu_i[0]:.3f}±{nu_i[1]:.3f}, "
+                 f"η {eta[0]:.3f}±{eta[1]:.3f} → {eta_i[0]:.3f}±{eta_i[1]:.3f}", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(figure, dpi=120)
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if len(sys.argv) > 1 and sys.argv[1] == "--plot":
+        plot(sys.argv[2], sys.argv[3])
+    else:
+        main()

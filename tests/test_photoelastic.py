@@ -338,3 +338,22 @@ def test_round_trip_issue_criteria_at_200_disks():
     assert np.mean(err <= 0.05 * (mag + 0.4 * mag.mean())) >= 0.95
     big = mag > mag.mean()
     assert np.median(err[big] / mag[big]) <= 0.01
+
+
+@pytest.mark.validation
+def test_round_trip_at_three_fringes_with_the_refinement():
+    # beyond the issue's 1.5 fringes: the densest disk at 3 fringes (median disk 0.84), where the
+    # scan alone leaves disks on wrong fringe branches (A 91 % with the old coarse scan, 97 % with the
+    # fine one); the neighbour refinement brings every contact back (benchmarks/photo_roundtrip.py)
+    packing = Packing.load(DATA / "photo_packing_n200.h5")
+    ppu = round(packing.box[0] * 100 / 0.7) / packing.box[0]
+    f_sigma = centre_fringes(packing).max() / 3.0
+    image = pe.render(packing, ppu, f_sigma, psf_sigma=1.0, noise=0.02, seed=1)
+    blind = packing.replace(contacts=Contacts(i=packing.contacts.i, j=packing.contacts.j))
+    sol = pe.solve(image, blind, pixels_per_unit=ppu, f_sigma=f_sigma, psf_sigma=1.0)
+    mag, err = round_trip_errors(packing, sol)
+    assert np.mean(err <= 0.05 * (mag + 0.4 * mag.mean())) >= 0.99
+    big = mag > mag.mean()
+    assert np.median(err[big] / mag[big]) <= 0.01
+    assert sol.info["refine"]["replaced"] > 0
+    assert np.nanmax(sol.residual) < 0.03  # no disk left with unmatched fringes

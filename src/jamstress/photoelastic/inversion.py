@@ -100,7 +100,7 @@ class SolveOptions:
     start_separation: float = 0.1
     scan_subsample: int = 3
     sweeps: int = 0
-    refine_passes: int = 3
+    refine_passes: int = 8
     refit_factor: float = 1.5
     refit_floor: float = 0.01
     tolerance: float = 1e-6
@@ -432,7 +432,7 @@ def _fit_chunk(args):
 def solve(image, packing: Packing, *, pixels_per_unit: float, f_sigma: float, psf_sigma: float = 0.0,
           bright_field: bool = False, balance_weight: float = 0.3, margin_px: float | None = None,
           max_fringes: float = 6.0, starts: int = 2, pixel_stride: int = 1, tolerance: float = 1e-6,
-          g2_calibration=None, refine_passes: int = 3, workers: int = 1, progress=None,
+          g2_calibration=None, refine_passes: int = 8, workers: int = 1, progress=None,
           chunk: int = 8) -> Solution:
     """Contact forces of ``packing`` fitted to ``image`` (module docstring).
 
