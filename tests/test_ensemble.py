@@ -167,3 +167,11 @@ def test_cli_ensemble_killed_with_sigkill_resumes_without_losing_or_redoing_samp
         index = int(path.stem.split("_")[1])
         run_sample({"spec": spec.model_dump(mode="json"), "index": index, "outdir": str(reference)})
         assert same_packing(path, sample_paths(reference, "frictional", index)["file"])
+
+
+def test_skipped_samples_are_not_run(tmp_path):
+    manifest = run_ensembles([tiny_spec("frictional", samples=3)], tmp_path, workers=1,
+                             skip=frozenset({("frictional", 0), ("frictional", 2)}))
+    status = {s["index"]: s["status"] for s in manifest.samples("frictional")}
+    assert status[1] == "done" and status[0] != "done" and status[2] != "done"
+    assert sorted(p.name for p in (tmp_path / "frictional").glob("sample_*.h5")) == ["sample_001.h5"]

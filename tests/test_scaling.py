@@ -221,3 +221,14 @@ def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_
     manifest.save()
     with pytest.raises(JamstressError, match="compress"):
         scaling.record(runs, records)
+
+
+def test_a_campaign_on_an_empty_out_does_not_rerun_recorded_samples(tmp_path, monkeypatch):
+    """A fresh machine (empty out) goes on where the committed records end: recorded samples are skipped."""
+    calls = []
+    monkeypatch.setattr("jamstress.ensemble.run_ensembles", lambda specs, outdir, **kw: calls.append(kw["skip"]))
+    recorded = scaling.recorded_samples(RECORDS, "n400-r3e-4")
+    assert ("frictional", 0) in recorded and ("frictionless-until-jamming", 3) in recorded
+    scaling.run_campaign(tmp_path, RECORDS, cell="n400-r3e-4", samples=4)
+    assert calls == [recorded]
+    assert scaling.recorded_samples(tmp_path / "none.json", "n400-r3e-4") == frozenset()

@@ -326,7 +326,7 @@ class _DaskPool:
 
 def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = None, scheduler: str | None = None,
                   retries: int = 2, progress: Callable[[dict], None] | None = None, backend: str = "numba",
-                  first: int = 0) -> Manifest:
+                  first: int = 0, skip: frozenset = frozenset()) -> Manifest:
     """Run (or resume) the ensembles ``specs`` into ``outdir``; returns the manifest.
 
     workers   : parallel samples (default: the machine's cores)
@@ -337,6 +337,7 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
                 run as one batch in this process; otherwise ("numba") in the workers, each sample
                 checkpointed (the backend needs "checkpoints")
     first     : run only samples with index >= first (with ``spec.samples`` as the end: one range of samples)
+    skip      : (protocol, index) pairs not to run (their results exist elsewhere, e.g. the scaling records)
     Raises JamstressError (one line) at the end if any sample failed.
     """
     b = backends.get(backend)
@@ -359,7 +360,7 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     by_protocol = {s.protocol: s for s in specs}
     todo = [s for s in manifest.data["samples"].values()
             if s["protocol"] in by_protocol and first <= s["index"] < by_protocol[s["protocol"]].samples
-            and s["status"] != "done"]
+            and s["status"] != "done" and (s["protocol"], s["index"]) not in skip]
     todo.sort(key=lambda s: (s["index"], s["protocol"]))  # interleave protocols: partial results stay comparable
     total = sum(s.samples for s in specs)
     if not todo:

@@ -417,7 +417,9 @@ def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | 
                  progress: Callable[[dict], None] | None = None) -> None:
     """Run the campaign's PLAN (or one ``cell``; optionally one ``protocol`` and ``sample_range``) into
     ``out/runs/<cell>`` with one worker; after every finished sample record it into ``records``
-    (and ``commit`` it). Resumable: rerunning continues where it stopped."""
+    (and ``commit`` it). Resumable: rerunning continues where it stopped, and samples that ``records``
+    already holds are not run again (so a fresh machine with an empty ``out`` goes on where the
+    committed records end)."""
     from .ensemble import run_ensembles
 
     out = Path(out)
@@ -450,11 +452,22 @@ def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | 
             if progress:
                 progress(st)
 
+        skip = recorded_samples(records, c) if records is not None else frozenset()
         if log:
-            log(f"{c}: samples {first}..{end - 1} of {', '.join(s.protocol for s in specs)}")
-        run_ensembles(specs, out / "runs" / c, workers=1, progress=on_progress, first=first)
+            log(f"{c}: samples {first}..{end - 1} of {', '.join(s.protocol for s in specs)}"
+                + (f" ({len(skip)} already recorded, not rerun)" if skip else ""))
+        run_ensembles(specs, out / "runs" / c, workers=1, progress=on_progress, first=first, skip=skip)
         if records is not None:
             _record_logged(out, records, c, commit, log)
+
+
+def recorded_samples(records, cell: str) -> frozenset:
+    """The (protocol, index) pairs of ``cell`` that the records file ``records`` holds (none if it does not exist)."""
+    if not Path(records).exists():
+        return frozenset()
+    entries = load_records(records)["entries"]
+    return frozenset((protocol, s["index"]) for protocol in PROTOCOL_NAMES
+                     for s in entries.get(entry_key(cell, protocol), {}).get("samples", []))
 
 
 def _record_logged(out: Path, records, cell: str, commit: bool, log) -> None:
