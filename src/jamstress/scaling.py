@@ -767,7 +767,8 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
          "(sample i of both starts from the same packing). Errors are standard errors over samples; ν and η errors "
          "are jackknife over samples (≥ 3 samples), else fit errors.", "",
          "Run, resume and record (one worker; rerunning resumes: finished samples are kept, interrupted ones "
-         "continue from their checkpoints; a cell, protocol and sample range can be run alone):", "", "```bash",
+         "continue from their checkpoints, samples the records hold are not run again, so an empty --out "
+         "goes on where the records end; a cell, protocol and sample range can be run alone):", "", "```bash",
          "nice -n 19 jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --commit",
          "jamstress reproduce --preset scaling --cell n400-r1e-4 --protocol frictional --sample-range 0:2 --out runs/scaling",
          "jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --record-only --commit",
