@@ -105,13 +105,7 @@ def image_shape(packing: Packing, pixels_per_unit: float) -> tuple:
 
 
 def check_ppu(pixels_per_unit) -> float:
-    try:
-        ppu = float(pixels_per_unit)
-    except (TypeError, ValueError):
-        raise fail("pixels_per_unit", pixels_per_unit, "must be a positive number") from None
-    if not (math.isfinite(ppu) and ppu > 0):
-        raise fail("pixels_per_unit", pixels_per_unit, "must be a positive number")
-    return ppu
+    return check_positive("pixels_per_unit", pixels_per_unit)
 
 
 def check_positive(name: str, value) -> float:
