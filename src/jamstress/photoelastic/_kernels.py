@@ -41,6 +41,16 @@ def stress_difference_at(px, py, offsets, forces, k0, k1):
 
 
 @numba.njit(cache=True)
+def pixel_index(index, size, periodic):
+    """A pixel row or column ``index`` of an image ``size`` long: wrapped when periodic, else itself, or −1 outside."""
+    if periodic:
+        return index % size
+    if index < 0 or index >= size:
+        return -1
+    return index
+
+
+@numba.njit(cache=True)
 def owner_map(centres, radii, ppu, nrow, ncol, periodic, owner):
     """owner[r, c] = the disk whose interior holds the pixel centre ((c+½)/ppu, (r+½)/ppu), −1 if none.
 
@@ -56,20 +66,14 @@ def owner_map(centres, radii, ppu, nrow, ncol, periodic, owner):
         cy = centres[i, 1] * ppu - 0.5
         rp = rad * ppu
         for rr in range(int(math.ceil(cy - rp)), int(math.floor(cy + rp)) + 1):
-            if periodic:
-                ri = rr % nrow
-            elif rr < 0 or rr >= nrow:
+            ri = pixel_index(rr, nrow, periodic)
+            if ri < 0:
                 continue
-            else:
-                ri = rr
             y = (rr + 0.5) / ppu - centres[i, 1]
             for cc in range(int(math.ceil(cx - rp)), int(math.floor(cx + rp)) + 1):
-                if periodic:
-                    ci = cc % ncol
-                elif cc < 0 or cc >= ncol:
+                ci = pixel_index(cc, ncol, periodic)
+                if ci < 0:
                     continue
-                else:
-                    ci = cc
                 x = (cc + 0.5) / ppu - centres[i, 0]
                 d = x * x + y * y - rad * rad
                 if d < 0.0 and d < depth[ri, ci]:
@@ -122,25 +126,15 @@ def blur(image, weights, periodic, background, out):
         for c in range(ncol):
             s = 0.0
             for k in range(-h, h + 1):
-                cc = c + k
-                if periodic:
-                    s += weights[k + h] * image[r, cc % ncol]
-                elif 0 <= cc < ncol:
-                    s += weights[k + h] * image[r, cc]
-                else:
-                    s += weights[k + h] * background
+                cc = pixel_index(c + k, ncol, periodic)
+                s += weights[k + h] * (image[r, cc] if cc >= 0 else background)
             tmp[r, c] = s
     for r in range(nrow):
         for c in range(ncol):
             s = 0.0
             for k in range(-h, h + 1):
-                rr = r + k
-                if periodic:
-                    s += weights[k + h] * tmp[rr % nrow, c]
-                elif 0 <= rr < nrow:
-                    s += weights[k + h] * tmp[rr, c]
-                else:
-                    s += weights[k + h] * background
+                rr = pixel_index(r + k, nrow, periodic)
+                s += weights[k + h] * (tmp[rr, c] if rr >= 0 else background)
             out[r, c] = s
 
 
