@@ -406,7 +406,8 @@ def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pa
     vel += s.kick_v[:, None] * force
     omega += s.kick_w * torque
 
-    values, slots, pair_row = engine.pair_scratch(row_start)
+    pair_row = engine.pair_rows(row_start)
+    values, slots = np.empty(18 * engine.PAIR_BLOCK), np.empty(4 * engine.PAIR_BLOCK, np.int64)
     vel2, omega2, spring2, pf2, _, touch2, force2, torque2 = serial = fresh()
     f2, t1 = engine._forces_and_kick_serial(s.pos, vel2, omega2, s.radii, s.mass, s.box, pair_row, partner, spring2,
                                             kn, kt, gn, gt, mu, lever, dt, pf2, touch2, force2, torque2, s.kick_v,

@@ -153,14 +153,13 @@ _U = np.uint64  # index type of the dense kernels (see ``_law_on_block``)
 
 
 @numba.njit(cache=True)
-def pair_scratch(row_start):
-    """Scratch of ``_forces_and_kick_serial`` for the pair list ``row_start``: values (18, PAIR_BLOCK),
-    pair indices (4, PAIR_BLOCK), and each listed pair's row i (P,)."""
+def pair_rows(row_start):
+    """Each listed pair's row i (P,) of the pair list ``row_start`` (the dense kernels' pair order)."""
     n = row_start.shape[0] - 1
     pair_row = np.empty(row_start[n], np.int64)
     for i in range(n):
         pair_row[row_start[i]:row_start[i + 1]] = i
-    return np.empty((18, PAIR_BLOCK)), np.empty((4, PAIR_BLOCK), np.int64), pair_row
+    return pair_row
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -321,11 +320,11 @@ def pair_forces_blocked(pos, vel, omega, radii, mass, box, pair_row, partner, sp
 @numba.njit(cache=True, error_model="numpy")
 def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt, gamma_n,
                             gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
-                            keep, damped, values, slots):
+                            keep, damped, val, slot):
     """Serial dense pass: pair forces scattered to both particles, then every particle's second half kick.
 
     The listed pairs k = (pair_row[k], partner[k]) run in ascending k, in blocks of PAIR_BLOCK
-    through ``_law_on_block`` (``values``, ``slots`` its scratch); each block's results are
+    through ``_law_on_block`` (``val``, ``slot`` its scratch); each block's results are
     scattered in pair order, and its apart pairs get the zeros the law would return. Particle p
     receives its pairs (i, p), i < p, in ascending i before its own row adds (p, j), j > p, in
     ascending j: the same sums, bit for bit, as ``gather``. Per-pair torques are not stored (only
@@ -339,8 +338,6 @@ def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner
     f = force.reshape(-1)
     xi = spring.reshape(-1)
     fp = pair_force.reshape(-1)
-    val = values.reshape(-1)
-    slot = slots.reshape(-1)
     one = _U(1)
     two = _U(2)
     c = _U(PAIR_BLOCK)
@@ -665,7 +662,9 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
     v_bound2 = 0.0
     left = 0
     deferred = False  # the inactive particles still owe the second half kick of the last step
-    values, slots, pair_row = pair_scratch(pairs.row_start)
+    val = np.empty(18 * PAIR_BLOCK)  # the serial dense pass's scratch (see _law_on_block)
+    slot = np.empty(4 * PAIR_BLOCK, np.int64)
+    pair_row = pair_rows(pairs.row_start)
     for _ in range(n_steps):
         row_start, partner, col_start, col_pair, spring, pair_force, pair_torque, touch = pairs
         if sparse and left == 0:
@@ -690,7 +689,7 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
             pos_build[:, :] = pos
             box_build[:] = box
             rebuilds += 1
-            values, slots, pair_row = pair_scratch(row_start)
+            pair_row = pair_rows(row_start)
             n_active = n  # the new pair slots are all evaluated once, then the active set is reselected
             left = 1
         if sparse and 2 * n_active < n:
@@ -710,7 +709,7 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
         else:
             f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt,
                                              gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
-                                             force, torque, kick_v, kick_w, keep, damped, values, slots)
+                                             force, torque, kick_v, kick_w, keep, damped, val, slot)
         done += 1
         left -= 1
         if force_tol > 0.0 and f2 < tol2 and t1 < force_tol:

@@ -171,8 +171,7 @@ class Simulation:
 
     def _pair_rows(self) -> np.ndarray:
         """The engine index of the first particle of every listed pair (P,)."""
-        q = self._state.pairs
-        return np.repeat(np.arange(self._order.shape[0]), np.diff(q.row_start))
+        return engine.pair_rows(self._state.pairs.row_start)
 
     def _pair_spread(self) -> float:
         """Mean |i − j| (engine indices) over the listed pairs: small while neighbours have nearby indices."""

@@ -39,7 +39,7 @@ def _full_rows(sim: Simulation):
     """The CPU half list as full sorted rows: counts (n,), partners (n, C), springs and pair forces seen from each row."""
     q = sim.engine_state.pairs
     n = q.row_start.shape[0] - 1
-    rows = np.repeat(np.arange(n), np.diff(q.row_start))
+    rows = engine.pair_rows(q.row_start)
     src = np.concatenate([rows, q.partner])
     dst = np.concatenate([q.partner, rows])
     spring = np.concatenate([q.spring, -q.spring])
@@ -413,7 +413,7 @@ class DeviceBatch:
 
 def _touching(pos, radii, box, row_start, partner) -> np.ndarray:
     """Touch flag of each listed pair at the positions ``pos`` (the contact law's own test)."""
-    rows = np.repeat(np.arange(pos.shape[0]), np.diff(row_start))
+    rows = engine.pair_rows(row_start)
     d = minimum_image(pos[rows] - pos[partner], box)
     radsum = radii[rows] + radii[partner]
     return d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] < radsum * radsum
