@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 
 import jamstress as js  # noqa: E402
-from bench_engine import interleaved, jamstress_rates, source_commit  # noqa: E402
+from bench_engine import best_of, interleaved, jamstress_rates, source_commit  # noqa: E402
 from bench_lammps import DEFAULT_CONTACT, lammps_steps_per_second, make_dense_packing  # noqa: E402
 
 
@@ -57,8 +57,8 @@ def main(argv=None):
         {"sparse": lambda: jamstress_rates(gas, model, c["dt"], a.steps, skin=a.skin, threads=1),
          "plain": lambda: jamstress_rates(gas, model, c["dt"], a.steps, skin=a.skin, threads=1, active_window=0)},
         a.repeats)
-    best = {name: max(r[0] for r in rates) for name, rates in runs.items()}
-    anchor = max(r[0] for r in lammps)
+    best = {name: best_of(rates, 0) for name, rates in runs.items()}
+    anchor = best_of(lammps, 0)
     print(f"{'code':44s} {'particle-steps/s':>17s} {'vs LAMMPS':>10s}")
     for name, rate in ((f"jamstress, active-set stepping (window {js.simulation.ACTIVE_WINDOW})", best["sparse"]),
                        ("jamstress, every pair every step", best["plain"]), ("LAMMPS gran/hertz/history", anchor)):
