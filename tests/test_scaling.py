@@ -2,6 +2,8 @@
 
 import json
 import math
+import multiprocessing
+import time
 from pathlib import Path
 
 import numpy as np
@@ -183,23 +185,34 @@ def test_difference_sigma_of_one_sample_against_an_ensemble_uses_the_ensemble_sp
     assert scaling.difference_sigma(("x", 1.0, None), ("x", 0.0, None), 1, 1) is None
 
 
-def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_path):
-    # a finished sample in the ensemble layout (a force-balanced random packing standing in for a compression)
+SUMMARY = {"packing_fraction": 0.82, "z": 3.6, "z_mechanical": 3.7, "md_steps": 123, "cycles": 4,
+           "wall_time_s": 5.0, "relaxed": True, "jamming": {"packing_fraction": 0.80}}
+
+
+def _finished_sample(runs, cell, index=1):
+    """One finished frictional sample of ``cell`` in the ensemble layout (a force-balanced random packing
+    standing in for a compression); returns (manifest, packing)."""
     from jamstress.ensemble import Manifest, sample_paths
 
-    runs, cell = tmp_path / "runs", "n400-r3e-4"
     manifest = Manifest(runs / cell)
     for spec in scaling.cell_specs(cell, 2):
         manifest.add(spec)
-    summary = {"packing_fraction": 0.82, "z": 3.6, "z_mechanical": 3.7, "md_steps": 123, "cycles": 4,
-               "wall_time_s": 5.0, "relaxed": True, "jamming": {"packing_fraction": 0.80}}
-    path = sample_paths(runs / cell, "frictional", 1)["file"]
+    path = sample_paths(runs / cell, "frictional", index)["file"]
     path.parent.mkdir(parents=True)
     packing = synthetic.balanced_contacts(400, 1.2, 7)
-    packing.save(path, metadata={"compression": summary, "ensemble": {
-        "protocol": "frictional", "index": 1, "seed": 99, "master_seed": 1, "git_commit": "abc"}})
-    manifest.data["samples"]["frictional/001"].update(status="done")
+    packing.save(path, metadata={"compression": SUMMARY, "ensemble": {
+        "protocol": "frictional", "index": index, "seed": 99, "master_seed": 1, "git_commit": "abc"}})
+    manifest.data["samples"][f"frictional/{index:03d}"].update(status="done")
     manifest.save()
+    return manifest, packing
+
+
+def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_path):
+    from jamstress.ensemble import sample_paths
+
+    runs, cell = tmp_path / "runs", "n400-r3e-4"
+    manifest, packing = _finished_sample(runs, cell)
+    summary = SUMMARY
     records = tmp_path / "scaling.json"
     assert scaling.record(runs, records) == ["n400-r3e-4/frictional/001"]
     assert scaling.record(runs, records) == []  # recorded once
@@ -221,6 +234,31 @@ def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_
     manifest.save()
     with pytest.raises(JamstressError, match="compress"):
         scaling.record(runs, records)
+
+
+def _record_slowly(runs, records, cell):
+    # a slow sample analysis widens the window between reading and writing the records file
+    real = scaling.sample_record
+    scaling.sample_record = lambda *a: (time.sleep(1.0), real(*a))[1]
+    scaling.record_and_commit(runs, records, [cell], commit=False)
+
+
+def test_campaign_processes_recording_different_cells_into_one_records_file_lose_no_sample(tmp_path):
+    """Two campaign processes (one per cell) that finish a sample at the same moment both end up in the
+    records: records_lock serialises read, change and write of the records file."""
+    runs, records = tmp_path / "runs", tmp_path / "scaling.json"
+    cells = ("n400-r3e-4", "n400-r1e-4")
+    for cell in cells:
+        _finished_sample(runs, cell)
+    spawn = multiprocessing.get_context("spawn")  # fork could inherit locked thread pools of earlier tests
+    workers = [spawn.Process(target=_record_slowly, args=(runs, records, cell)) for cell in cells]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join(120)
+    assert [w.exitcode for w in workers] == [0, 0]
+    entries = scaling.load_records(records)["entries"]
+    assert sorted(k for k, e in entries.items() if e["samples"]) == [f"{c}/frictional" for c in sorted(cells)]
 
 
 def test_a_campaign_on_an_empty_out_does_not_rerun_recorded_samples(tmp_path, monkeypatch):

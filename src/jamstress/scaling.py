@@ -7,7 +7,8 @@ protocols with the same master seed (sample i of both starts from the same dilut
 (``CELLS``) and the order and sample counts in which the campaign runs them (``PLAN``) are fixed
 here; ``run_campaign`` runs them one after another on the ensemble machinery
 (``jamstress.ensemble``: manifest, checkpoints, resumable samples), one ensemble directory per cell
-under ``runs/<cell>``. ``record`` reads every finished sample file of a cell and writes its record
+under ``runs/<cell>``; processes may run different cells (``--cell``) into the same ``out`` and records file at
+once (``records_lock``). ``record`` reads every finished sample file of a cell and writes its record
 (one entry per cell and protocol) into the records file, atomically:
 
 - per entry: protocol, N, the model, the compress settings (strain step, relaxation cap, force
@@ -30,6 +31,8 @@ into ``scaling.md`` and the two figures.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import math
 import os
@@ -286,6 +289,21 @@ def save_records(path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+@contextlib.contextmanager
+def records_lock(path):
+    """Hold an exclusive lock on the records file ``path`` (a ``.<name>.lock`` file beside it, ``flock``) while
+    reading, changing, reporting and committing it, so that campaign processes running different cells into the
+    same records file never lose each other's samples."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(f".{path.name}.lock"), "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def entry_key(cell: str, protocol: str) -> str:
     return f"{cell}/{protocol}"
 
@@ -387,13 +405,14 @@ def _commit_message(records, new: list[str]) -> str:
 
 def record_and_commit(runs, records, cells=None, commit: bool = True, out_label: str | None = None) -> list[str]:
     """``record``; when there are new samples, regenerate the report next to the records (``write_report``)
-    and, with ``commit``, git-commit records, report and figures."""
-    new = record(runs, records, cells, out_label)
-    if new:
-        md = write_report(records, runs=runs)
-        if commit:
-            commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
-                         _commit_message(records, new))
+    and, with ``commit``, git-commit records, report and figures; all under ``records_lock``."""
+    with records_lock(records):
+        new = record(runs, records, cells, out_label)
+        if new:
+            md = write_report(records, runs=runs)
+            if commit:
+                commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                             _commit_message(records, new))
     return new
 
 
@@ -498,21 +517,23 @@ def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, in
         if old.exists():
             raise fail("out", str(out), f"already holds {old.name} of {key}; re-record into a fresh directory")
     run_campaign(out, None, cell=cell, protocol=protocol, sample_range=sample_range, log=log)
-    entry = data["entries"][key]
-    done = []
-    for index in range(*sample_range):
-        path = out / "runs" / cell / protocol / f"sample_{index:03d}.h5"
-        rec = sample_record(path, entry["analysis"])
-        rec["file"] = str(path.resolve())
-        entry["samples"] = sorted([s for s in entry["samples"] if s["index"] != index] + [rec],
-                                  key=lambda r: r["index"])
-        done.append(f"{key}/{index:03d}")
-    entry["ensemble"] = ensemble_from_records(entry)
-    save_records(records, data)
-    md = write_report(records)
-    if commit:
-        commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
-                     _commit_message(records, done).replace(": record ", ": re-record ", 1))
+    with records_lock(records):  # read again: another campaign process may have recorded meanwhile
+        data = load_records(records)
+        entry = data["entries"][key]
+        done = []
+        for index in range(*sample_range):
+            path = out / "runs" / cell / protocol / f"sample_{index:03d}.h5"
+            rec = sample_record(path, entry["analysis"])
+            rec["file"] = str(path.resolve())
+            entry["samples"] = sorted([s for s in entry["samples"] if s["index"] != index] + [rec],
+                                      key=lambda r: r["index"])
+            done.append(f"{key}/{index:03d}")
+        entry["ensemble"] = ensemble_from_records(entry)
+        save_records(records, data)
+        md = write_report(records)
+        if commit:
+            commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                         _commit_message(records, done).replace(": record ", ": re-record ", 1))
     return done
 
 
@@ -543,12 +564,13 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
     elif record_only:
         if cell is not None:
             _cell(cell)
-        new = record(out / "runs", records, [cell] if cell else None, str(out))
-        md = write_report(records, runs=out / "runs")
+        with records_lock(records):
+            new = record(out / "runs", records, [cell] if cell else None, str(out))
+            md = write_report(records, runs=out / "runs")
+            if commit:
+                commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                             _commit_message(records, new) if new else "docs/scaling.md: report regenerated from the records")
         log(f"recorded {', '.join(new) if new else 'nothing new'}; report {md}")
-        if commit:
-            commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
-                         _commit_message(records, new) if new else "docs/scaling.md: report regenerated from the records")
     else:
         record_and_commit(out / "runs", records, [cell] if cell else None, commit, str(out))
         run_campaign(out, records, cell=cell, protocol=protocol, sample_range=rng, samples=samples, commit=commit,
