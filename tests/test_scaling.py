@@ -144,6 +144,17 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert "frictional r3e-4 vs r1e-4: " in md and "N = 400, 1600" in md
     assert (tmp_path / "figures" / "scaling_sp.png").stat().st_size > 0
     assert (tmp_path / "figures" / "scaling_exponents.png").stat().st_size > 0
+    # the protocol difference per N: both protocols' ν (and η) and errors, combined in quadrature
+    data = scaling.load_records(records)
+    (d400, d1600) = scaling.protocol_differences(scaling.ladder(data))
+    fr, fl = (data["entries"][scaling.entry_key("n1600-r3e-4", p)]["ensemble"] for p in scaling.PROTOCOL_NAMES)
+    assert (d400["n"], d1600["n"]) == (400, 1600)
+    delta, err, sigma = d1600["eta"]
+    assert delta == fr["eta"] - fl["eta"] and err == math.hypot(fr["eta_err"], fl["eta_err"])
+    nu, nu_err, nu_sigma = d1600["nu"]
+    assert sigma == delta / err and nu == fr["nu"] - fl["nu"]
+    assert (f"| 1600 | {scaling._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | "
+            f"{scaling._fmt(delta, err, 3)} | {sigma:+.1f} |") in md
 
 
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.

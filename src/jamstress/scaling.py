@@ -859,10 +859,33 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
             L.append(f"| {n} | {SHORT[proto]} | {en['n_samples']} | {_fmt(*en['packing_fraction'])} | "
                      f"{_fmt(*en['jamming_packing_fraction'])} | {_fmt(*en['z_mechanical'])} | "
                      f"{_fmt(en['nu'], en['nu_err'], 3)} | {_fmt(en['eta'], en['eta_err'], 3)} |")
+    diffs = protocol_differences(lad)
+    if diffs:
+        L += ["", "Frictional − frictionless until jamming (errors combined in quadrature; the paper: Δν ≈ +1, "
+              "Δη ≈ −1 at N = 16000):", "", "| N | Δν | σ | Δη | σ |", "|---|---|---|---|---|"]
+        for d in diffs:
+            L.append(f"| {d['n']} | " + " | ".join(
+                f"{_fmt(v, e, 3)} | {'–' if sig is None else f'{sig:+.1f}'}" for v, e, sig in (d["nu"], d["eta"])) + " |")
     L += ["", f"![S_P by N]({figs[0].relative_to(md_path.parent)})", "",
           f"![nu and eta by N]({figs[1].relative_to(md_path.parent)})", "", "**Q2 verdict (so far):** " + q2_verdict(lad), ""]
     md_path.write_text("\n".join(L) + "\n")
     return md_path
+
+
+def protocol_differences(lad: dict) -> list[dict]:
+    """Per N with both protocols: frictional − frictionless-until-jamming ν and η, their errors (the two
+    protocols' errors combined in quadrature) and σ-levels."""
+    by_n = [dict(rows) for rows in (lad[p] for p in PROTOCOL_NAMES)]
+    out = []
+    for n in sorted(by_n[0].keys() & by_n[1].keys()):
+        row = {"n": n}
+        for name in ("nu", "eta"):
+            (a, ea), (b, eb) = ((e["ensemble"][name], e["ensemble"][f"{name}_err"]) for e in (by_n[0][n], by_n[1][n]))
+            ok = None not in (a, b, ea, eb)
+            err = math.hypot(ea, eb) if ok else None
+            row[name] = (a - b if ok else None, err, (a - b) / err if ok and err > 0 else None)
+        out.append(row)
+    return out
 
 
 def q1_verdict(rows: list[dict]) -> str:
