@@ -103,6 +103,8 @@ def test_scaling_preset_refuses_unknown_cells_and_model_overrides(tmp_path):
         scaling.reproduce_scaling(tmp_path, cell="n401", quiet=True)
     with pytest.raises(JamstressError, match="mu = 0.5"):
         scaling.reproduce_scaling(tmp_path, overrides={"mu": 0.5}, quiet=True)
+    with pytest.raises(JamstressError, match="workers = 0"):
+        scaling.reproduce_scaling(tmp_path, cell="n400-r3e-4", overrides={"workers": 0}, quiet=True)
     with pytest.raises(JamstressError, match="sample_range = '3:1'"):
         scaling.reproduce_scaling(tmp_path, cell="n400-r3e-4", sample_range="3:1", quiet=True)
     assert not (tmp_path / "runs").exists()
@@ -280,4 +282,9 @@ def test_a_campaign_on_an_empty_out_does_not_rerun_recorded_samples(tmp_path, mo
     assert ("frictional", 0) in recorded and ("frictionless-until-jamming", 3) in recorded
     scaling.run_campaign(tmp_path, RECORDS, cell="n400-r3e-4", samples=4)
     assert calls == [recorded]
+    calls.clear()  # --workers reaches the ensemble machinery
+    monkeypatch.setattr("jamstress.ensemble.run_ensembles", lambda specs, outdir, **kw: calls.append(kw["workers"]))
+    scaling.reproduce_scaling(tmp_path, records=RECORDS, cell="n400-r3e-4", samples=4, quiet=True,
+                              overrides={"workers": 2})
+    assert calls == [2]
     assert scaling.recorded_samples(tmp_path / "none.json", "n400-r3e-4") == frozenset()

@@ -296,7 +296,7 @@ def reproduce(
                                   "replace their records in --records"),
 ):
     """The paper's result in one command: both protocols, analysis, figures 1–6 and a report.
-    ``--preset scaling``: the scaling campaign (jamstress.scaling), one worker, records per sample."""
+    ``--preset scaling``: the scaling campaign (jamstress.scaling), one worker unless --workers, records per sample."""
     from .reproduce import reproduce as run
 
     if preset == "scaling":

@@ -432,10 +432,12 @@ def parse_range(text: str | None) -> tuple[int, int] | None:
 
 def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | None = None,
                  sample_range: tuple[int, int] | None = None, samples: int | None = None, commit: bool = False,
-                 threads: int = 1, checkpoint_interval: float = 300.0, log: Callable[[str], None] | None = None,
+                 workers: int = 1, threads: int = 1, checkpoint_interval: float = 300.0,
+                 log: Callable[[str], None] | None = None,
                  progress: Callable[[dict], None] | None = None) -> None:
     """Run the campaign's PLAN (or one ``cell``; optionally one ``protocol`` and ``sample_range``) into
-    ``out/runs/<cell>`` with one worker; after every finished sample record it into ``records``
+    ``out/runs/<cell>`` with ``workers`` samples at once (each its own process, ``threads`` numba threads;
+    neither changes a sample's bits); after every finished sample record it into ``records``
     (and ``commit`` it). Resumable: rerunning continues where it stopped, and samples that ``records``
     already holds are not run again (so a fresh machine with an empty ``out`` goes on where the
     committed records end)."""
@@ -475,7 +477,7 @@ def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | 
         if log:
             log(f"{c}: samples {first}..{end - 1} of {', '.join(s.protocol for s in specs)}"
                 + (f" ({len(skip)} already recorded, not rerun)" if skip else ""))
-        run_ensembles(specs, out / "runs" / c, workers=1, progress=on_progress, first=first, skip=skip)
+        run_ensembles(specs, out / "runs" / c, workers=workers, progress=on_progress, first=first, skip=skip)
         if records is not None:
             _record_logged(out, records, c, commit, log)
 
@@ -544,10 +546,13 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
     ``rerecord_samples``: run ``cell``/``protocol``/``sample_range`` afresh and replace their records (``rerecord``)."""
     out = Path(out)
     fixed = {k: v for k, v in (overrides or {}).items() if v is not None}
+    workers = fixed.pop("workers", 1)
     if fixed:
         name = next(iter(fixed))
-        raise fail(name.replace("_", "-"), fixed[name], "the scaling preset fixes the model, N per cell and one "
-                   "CPU worker (docs/scaling.md); choose a --cell instead")
+        raise fail(name.replace("_", "-"), fixed[name], "the scaling preset fixes the model, N per cell and the "
+                   "CPU backend (docs/scaling.md); choose a --cell instead")
+    if workers < 1:
+        raise fail("workers", workers, "expected at least 1 (samples run at once)")
     records = Path(records) if records is not None else out / "scaling.json"
     rng = parse_range(sample_range)
 
@@ -574,7 +579,7 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
     else:
         record_and_commit(out / "runs", records, [cell] if cell else None, commit, str(out))
         run_campaign(out, records, cell=cell, protocol=protocol, sample_range=rng, samples=samples, commit=commit,
-                     log=log)
+                     workers=workers, log=log)
     return records
 
 
@@ -788,7 +793,7 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
          f"kn 2e5, target P 72, dilute start φ {START_PACKING_FRACTION}, master seed {MASTER_SEED} for both protocols "
          "(sample i of both starts from the same packing). Errors are standard errors over samples; ν and η errors "
          "are jackknife over samples (≥ 3 samples), else fit errors.", "",
-         "Run, resume and record (one worker; rerunning resumes: finished samples are kept, interrupted ones "
+         "Run, resume and record (one worker unless `--workers`; rerunning resumes: finished samples are kept, interrupted ones "
          "continue from their checkpoints, samples the records hold are not run again, so an empty --out "
          "goes on where the records end; a cell, protocol and sample range can be run alone, and processes running "
          "different cells can share one --out and --records: the records file is locked while a sample is recorded):",
