@@ -806,7 +806,8 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
          "; ".join(f"{r} = strain step {v['strain_step']:g}, relaxations capped at {v['max_relax_steps']:g} steps, "
                    f"force tol {v['force_tol']:g}" for r, v in RUNGS.items()) + ".", "",
          "## Status", "", "| cell | protocol | strain step | relaxation cap | force tol | samples recorded / planned | "
-         "relaxed | MD steps per sample | commits |", "|---|---|---|---|---|---|---|---|---|"]
+         "relaxed | MD steps per sample | wall time per sample (s, one shared core) | commits |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
     for cell in CELLS:
         for proto in PROTOCOL_NAMES:
             e = data["entries"].get(entry_key(cell, proto))
@@ -816,10 +817,10 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
             r = RUNGS[CELLS[cell]["rung"]]
             got = e["ensemble"]["n_samples"] if e else 0
             commits = ", ".join(sorted({s["git_commit"][:8] for s in e["samples"]})) if e else ""
-            steps = _fmt(*e["ensemble"]["md_steps"], digits=3) if e and got else "–"
+            steps, wall = (_fmt(*e["ensemble"][q], digits=3) if e and got else "–" for q in ("md_steps", "wall_time_s"))
             relaxed = f"{e['ensemble']['relaxed_samples']}/{got}" if e else "–"
             L.append(f"| {cell} | {SHORT[proto]} | {r['strain_step']:g} | {r['max_relax_steps']:g} | {r['force_tol']:g} "
-                     f"| {got} / {planned} | {relaxed} | {steps} | {commits} |")
+                     f"| {got} / {planned} | {relaxed} | {steps} | {wall} | {commits} |")
     live = [r for r in running_samples(runs) if "cycle" in r] if runs is not None else []
     if live:
         L += ["", f"Unfinished samples with progress (at {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}):", ""]
