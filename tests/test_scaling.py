@@ -103,6 +103,8 @@ def test_scaling_preset_refuses_unknown_cells_and_model_overrides(tmp_path):
         scaling.reproduce_scaling(tmp_path, cell="n401", quiet=True)
     with pytest.raises(JamstressError, match="mu = 0.5"):
         scaling.reproduce_scaling(tmp_path, overrides={"mu": 0.5}, quiet=True)
+    with pytest.raises(JamstressError, match="workers = 0"):
+        scaling.reproduce_scaling(tmp_path, cell="n400-r3e-4", overrides={"workers": 0}, quiet=True)
     with pytest.raises(JamstressError, match="sample_range = '3:1'"):
         scaling.reproduce_scaling(tmp_path, cell="n400-r3e-4", sample_range="3:1", quiet=True)
     assert not (tmp_path / "runs").exists()
@@ -144,6 +146,17 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert "frictional r3e-4 vs r1e-4: " in md and "N = 400, 1600" in md
     assert (tmp_path / "figures" / "scaling_sp.png").stat().st_size > 0
     assert (tmp_path / "figures" / "scaling_exponents.png").stat().st_size > 0
+    # the protocol difference per N: both protocols' ν (and η) and errors, combined in quadrature
+    data = scaling.load_records(records)
+    (d400, d1600) = scaling.protocol_differences(scaling.ladder(data))
+    fr, fl = (data["entries"][scaling.entry_key("n1600-r3e-4", p)]["ensemble"] for p in scaling.PROTOCOL_NAMES)
+    assert (d400["n"], d1600["n"]) == (400, 1600)
+    delta, err, sigma = d1600["eta"]
+    assert delta == fr["eta"] - fl["eta"] and err == math.hypot(fr["eta_err"], fl["eta_err"])
+    nu, nu_err, nu_sigma = d1600["nu"]
+    assert sigma == delta / err and nu == fr["nu"] - fl["nu"]
+    assert (f"| 1600 | {scaling._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | "
+            f"{scaling._fmt(delta, err, 3)} | {sigma:+.1f} |") in md
 
 
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
@@ -269,4 +282,9 @@ def test_a_campaign_on_an_empty_out_does_not_rerun_recorded_samples(tmp_path, mo
     assert ("frictional", 0) in recorded and ("frictionless-until-jamming", 3) in recorded
     scaling.run_campaign(tmp_path, RECORDS, cell="n400-r3e-4", samples=4)
     assert calls == [recorded]
+    calls.clear()  # --workers reaches the ensemble machinery
+    monkeypatch.setattr("jamstress.ensemble.run_ensembles", lambda specs, outdir, **kw: calls.append(kw["workers"]))
+    scaling.reproduce_scaling(tmp_path, records=RECORDS, cell="n400-r3e-4", samples=4, quiet=True,
+                              overrides={"workers": 2})
+    assert calls == [2]
     assert scaling.recorded_samples(tmp_path / "none.json", "n400-r3e-4") == frozenset()

@@ -432,10 +432,12 @@ def parse_range(text: str | None) -> tuple[int, int] | None:
 
 def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | None = None,
                  sample_range: tuple[int, int] | None = None, samples: int | None = None, commit: bool = False,
-                 threads: int = 1, checkpoint_interval: float = 300.0, log: Callable[[str], None] | None = None,
+                 workers: int = 1, threads: int = 1, checkpoint_interval: float = 300.0,
+                 log: Callable[[str], None] | None = None,
                  progress: Callable[[dict], None] | None = None) -> None:
     """Run the campaign's PLAN (or one ``cell``; optionally one ``protocol`` and ``sample_range``) into
-    ``out/runs/<cell>`` with one worker; after every finished sample record it into ``records``
+    ``out/runs/<cell>`` with ``workers`` samples at once (each its own process, ``threads`` numba threads;
+    neither changes a sample's bits); after every finished sample record it into ``records``
     (and ``commit`` it). Resumable: rerunning continues where it stopped, and samples that ``records``
     already holds are not run again (so a fresh machine with an empty ``out`` goes on where the
     committed records end)."""
@@ -475,7 +477,7 @@ def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | 
         if log:
             log(f"{c}: samples {first}..{end - 1} of {', '.join(s.protocol for s in specs)}"
                 + (f" ({len(skip)} already recorded, not rerun)" if skip else ""))
-        run_ensembles(specs, out / "runs" / c, workers=1, progress=on_progress, first=first, skip=skip)
+        run_ensembles(specs, out / "runs" / c, workers=workers, progress=on_progress, first=first, skip=skip)
         if records is not None:
             _record_logged(out, records, c, commit, log)
 
@@ -544,10 +546,13 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
     ``rerecord_samples``: run ``cell``/``protocol``/``sample_range`` afresh and replace their records (``rerecord``)."""
     out = Path(out)
     fixed = {k: v for k, v in (overrides or {}).items() if v is not None}
+    workers = fixed.pop("workers", 1)
     if fixed:
         name = next(iter(fixed))
-        raise fail(name.replace("_", "-"), fixed[name], "the scaling preset fixes the model, N per cell and one "
-                   "CPU worker (docs/scaling.md); choose a --cell instead")
+        raise fail(name.replace("_", "-"), fixed[name], "the scaling preset fixes the model, N per cell and the "
+                   "CPU backend (docs/scaling.md); choose a --cell instead")
+    if workers < 1:
+        raise fail("workers", workers, "expected at least 1 (samples run at once)")
     records = Path(records) if records is not None else out / "scaling.json"
     rng = parse_range(sample_range)
 
@@ -574,7 +579,7 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
     else:
         record_and_commit(out / "runs", records, [cell] if cell else None, commit, str(out))
         run_campaign(out, records, cell=cell, protocol=protocol, sample_range=rng, samples=samples, commit=commit,
-                     log=log)
+                     workers=workers, log=log)
     return records
 
 
@@ -788,9 +793,11 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
          f"kn 2e5, target P 72, dilute start φ {START_PACKING_FRACTION}, master seed {MASTER_SEED} for both protocols "
          "(sample i of both starts from the same packing). Errors are standard errors over samples; ν and η errors "
          "are jackknife over samples (≥ 3 samples), else fit errors.", "",
-         "Run, resume and record (one worker; rerunning resumes: finished samples are kept, interrupted ones "
+         "Run, resume and record (one worker unless `--workers`; rerunning resumes: finished samples are kept, interrupted ones "
          "continue from their checkpoints, samples the records hold are not run again, so an empty --out "
-         "goes on where the records end; a cell, protocol and sample range can be run alone):", "", "```bash",
+         "goes on where the records end; a cell, protocol and sample range can be run alone, and processes running "
+         "different cells can share one --out and --records: the records file is locked while a sample is recorded):",
+         "", "```bash",
          "nice -n 19 jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --commit",
          "jamstress reproduce --preset scaling --cell n400-r1e-4 --protocol frictional --sample-range 0:2 --out runs/scaling",
          "jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --record-only --commit",
@@ -859,10 +866,33 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
             L.append(f"| {n} | {SHORT[proto]} | {en['n_samples']} | {_fmt(*en['packing_fraction'])} | "
                      f"{_fmt(*en['jamming_packing_fraction'])} | {_fmt(*en['z_mechanical'])} | "
                      f"{_fmt(en['nu'], en['nu_err'], 3)} | {_fmt(en['eta'], en['eta_err'], 3)} |")
+    diffs = protocol_differences(lad)
+    if diffs:
+        L += ["", "Frictional − frictionless until jamming (errors combined in quadrature; the paper: Δν ≈ +1, "
+              "Δη ≈ −1 at N = 16000):", "", "| N | Δν | σ | Δη | σ |", "|---|---|---|---|---|"]
+        for d in diffs:
+            L.append(f"| {d['n']} | " + " | ".join(
+                f"{_fmt(v, e, 3)} | {'–' if sig is None else f'{sig:+.1f}'}" for v, e, sig in (d["nu"], d["eta"])) + " |")
     L += ["", f"![S_P by N]({figs[0].relative_to(md_path.parent)})", "",
           f"![nu and eta by N]({figs[1].relative_to(md_path.parent)})", "", "**Q2 verdict (so far):** " + q2_verdict(lad), ""]
     md_path.write_text("\n".join(L) + "\n")
     return md_path
+
+
+def protocol_differences(lad: dict) -> list[dict]:
+    """Per N with both protocols: frictional − frictionless-until-jamming ν and η, their errors (the two
+    protocols' errors combined in quadrature) and σ-levels."""
+    by_n = [dict(rows) for rows in (lad[p] for p in PROTOCOL_NAMES)]
+    out = []
+    for n in sorted(by_n[0].keys() & by_n[1].keys()):
+        row = {"n": n}
+        for name in ("nu", "eta"):
+            (a, ea), (b, eb) = ((e["ensemble"][name], e["ensemble"][f"{name}_err"]) for e in (by_n[0][n], by_n[1][n]))
+            ok = None not in (a, b, ea, eb)
+            err = math.hypot(ea, eb) if ok else None
+            row[name] = (a - b if ok else None, err, (a - b) / err if ok and err > 0 else None)
+        out.append(row)
+    return out
 
 
 def q1_verdict(rows: list[dict]) -> str:
