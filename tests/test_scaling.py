@@ -146,8 +146,13 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert "frictional r3e-4 vs r1e-4: " in md and "N = 400, 1600" in md
     assert (tmp_path / "figures" / "scaling_sp.png").stat().st_size > 0
     assert (tmp_path / "figures" / "scaling_exponents.png").stat().st_size > 0
-    # the protocol difference per N: both protocols' ν (and η) and errors, combined in quadrature
+    # φ against the paper's published φ (0.819 frictional), per rung, fastest first
     data = scaling.load_records(records)
+    gaps = scaling.published_gaps(data, "frictional", 0.819)
+    assert [r for r, _ in gaps] == ["r3e-4", "r1e-4"]
+    assert gaps[0][1] == data["entries"]["n400-r3e-4/frictional"]["ensemble"]["packing_fraction"][0] - 0.819
+    assert f"frictional r3e-4 {gaps[0][1]:+.4f}, r1e-4 {gaps[1][1]:+.4f};" in md
+    # the protocol difference per N: both protocols' ν (and η) and errors, combined in quadrature
     (d400, d1600) = scaling.protocol_differences(scaling.ladder(data))
     fr, fl = (data["entries"][scaling.entry_key("n1600-r3e-4", p)]["ensemble"] for p in scaling.PROTOCOL_NAMES)
     assert (d400["n"], d1600["n"]) == (400, 1600)

@@ -782,6 +782,7 @@ def running_samples(runs) -> list[dict]:
 def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
     """scaling.md (status, Q1 table and verdict, Q2 table and trend) and the two figures, from the records alone;
     with ``runs`` (the campaign's run directories) also how far the unfinished samples have got."""
+    from .report import PAPER
     records = Path(records)
     data = load_records(records)
     md_path = Path(md_path) if md_path is not None else records.with_suffix(".md")
@@ -833,11 +834,13 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
         if not entries:
             continue
         vals = [(r, q1_values(e), e["ensemble"]["n_samples"]) for r, e in entries]
+        published = {"packing_fraction": PAPER[proto]["packing_fraction"]}
         L += [f"### {SHORT[proto]}", "", "| quantity | " + " | ".join(
-            f"{r} ({RUNGS[r]['strain_step']:g}, cap {RUNGS[r]['max_relax_steps']:g}; {n} samples)" for r, _, n in vals) + " |",
-            "|---|" + "---|" * len(vals)]
+            f"{r} ({RUNGS[r]['strain_step']:g}, cap {RUNGS[r]['max_relax_steps']:g}; {n} samples)" for r, _, n in vals)
+            + " | published (the paper's N = 16000 figures) |", "|---|" + "---|" * (len(vals) + 1)]
         for q in Q1_QUANTITIES:
-            L.append(f"| {vals[0][1][q][0]} | " + " | ".join(_fmt(v[q][1], v[q][2]) for _, v, _ in vals) + " |")
+            L.append(f"| {vals[0][1][q][0]} | " + " | ".join(_fmt(v[q][1], v[q][2]) for _, v, _ in vals)
+                     + f" | {published.get(q, '–')} |")
         L.append("")
     rows = q1_comparison(data)
     if rows:
@@ -855,7 +858,10 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
         L += ["", "Quantities: " + "; ".join(f"{q}: {lab}" for q, lab in
                                                  ((q, q1_values(data['entries'][entry_key('n400-r3e-4', PROTOCOL_NAMES[0])])[q][0])
                                                   for q in Q1_QUANTITIES)) + ".", ""]
-        L += ["**Q1 verdict (so far):** " + q1_verdict(rows), ""]
+        L += ["**Q1 verdict (so far):** " + q1_verdict(rows), "", "φ at P = 72 minus the paper's published φ, by rung "
+              "(fastest first): " + "; ".join(
+                  f"{SHORT[proto]} " + ", ".join(f"{r} {d:+.4f}" for r, d in gaps) for proto, gaps in
+                  ((p, published_gaps(data, p, PAPER[p]["packing_fraction"])) for p in PROTOCOL_NAMES) if gaps) + ".", ""]
     else:
         L += ["**Q1 verdict:** not yet measurable (fewer than two rungs with samples for a protocol).", ""]
     L += ["## Q2: does the frictional ν rise and η fall with N? (strain step 3e-4, cap 2e4)", "",
@@ -893,6 +899,16 @@ def protocol_differences(lad: dict) -> list[dict]:
             err = math.hypot(ea, eb) if ok else None
             row[name] = (a - b if ok else None, err, (a - b) / err if ok and err > 0 else None)
         out.append(row)
+    return out
+
+
+def published_gaps(data: dict, protocol: str, published: float, n: int = 400) -> list[tuple[str, float]]:
+    """(rung, mean φ − ``published``) for the N = ``n`` rungs of ``protocol`` that have samples, fastest rung first."""
+    out = []
+    for rung in RUNGS:
+        e = data["entries"].get(entry_key(f"n{n}-{rung}", protocol))
+        if e and e["samples"]:
+            out.append((rung, e["ensemble"]["packing_fraction"][0] - published))
     return out
 
 
