@@ -230,7 +230,6 @@ def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_
 
     runs, cell = tmp_path / "runs", "n400-r3e-4"
     manifest, packing = _finished_sample(runs, cell)
-    summary = SUMMARY
     records = tmp_path / "scaling.json"
     assert scaling.record(runs, records) == ["n400-r3e-4/frictional/001"]
     assert scaling.record(runs, records) == []  # recorded once
@@ -247,7 +246,7 @@ def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_
     entry["compress"]["strain_step"] = 1e-3  # records made with other settings are not extended
     scaling.save_records(records, data)
     manifest.data["samples"]["frictional/000"].update(status="done")
-    packing.save(sample_paths(runs / cell, "frictional", 0)["file"], metadata={"compression": summary,
+    packing.save(sample_paths(runs / cell, "frictional", 0)["file"], metadata={"compression": SUMMARY,
                  "ensemble": {"protocol": "frictional", "index": 0, "seed": 98, "master_seed": 1}})
     manifest.save()
     with pytest.raises(JamstressError, match="compress"):

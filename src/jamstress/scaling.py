@@ -297,11 +297,8 @@ def records_lock(path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path.with_name(f".{path.name}.lock"), "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+        fcntl.flock(handle, fcntl.LOCK_EX)  # released when the handle closes
+        yield
 
 
 def entry_key(cell: str, protocol: str) -> str:
@@ -403,6 +400,11 @@ def _commit_message(records, new: list[str]) -> str:
     return "docs/scaling.json: record " + ", ".join(new) + "\n\n" + "\n".join(lines)
 
 
+def _report_files(md: Path) -> list[Path]:
+    """The report ``md`` and its figures, as ``write_report`` writes them (what a records commit includes)."""
+    return [md, *sorted((md.parent / "figures").glob("scaling_*.png"))]
+
+
 def record_and_commit(runs, records, cells=None, commit: bool = True, out_label: str | None = None) -> list[str]:
     """``record``; when there are new samples, regenerate the report next to the records (``write_report``)
     and, with ``commit``, git-commit records, report and figures; all under ``records_lock``."""
@@ -411,7 +413,7 @@ def record_and_commit(runs, records, cells=None, commit: bool = True, out_label:
         if new:
             md = write_report(records, runs=runs)
             if commit:
-                commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                commit_paths(records, _report_files(md),
                              _commit_message(records, new))
     return new
 
@@ -534,7 +536,7 @@ def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, in
         save_records(records, data)
         md = write_report(records)
         if commit:
-            commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+            commit_paths(records, _report_files(md),
                          _commit_message(records, done).replace(": record ", ": re-record ", 1))
     return done
 
@@ -573,7 +575,7 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
             new = record(out / "runs", records, [cell] if cell else None, str(out))
             md = write_report(records, runs=out / "runs")
             if commit:
-                commit_paths(records, [md, *sorted((md.parent / "figures").glob("scaling_*.png"))],
+                commit_paths(records, _report_files(md),
                              _commit_message(records, new) if new else "docs/scaling.md: report regenerated from the records")
         log(f"recorded {', '.join(new) if new else 'nothing new'}; report {md}")
     else:
