@@ -799,9 +799,10 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
          "Run, resume and record (one worker unless `--workers`; rerunning resumes: finished samples are kept, interrupted ones "
          "continue from their checkpoints, samples the records hold are not run again, so an empty --out "
          "goes on where the records end; a cell, protocol and sample range can be run alone, and processes running "
-         "different cells can share one --out and --records: the records file is locked while a sample is recorded):",
+         "different cells can share one --out and --records: the records file is locked while a sample is recorded; "
+         "README: running it below interactive work, where `nice` alone does not):",
          "", "```bash",
-         "nice -n 19 jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --commit",
+         "jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --commit",
          "jamstress reproduce --preset scaling --cell n400-r1e-4 --protocol frictional --sample-range 0:2 --out runs/scaling",
          "jamstress reproduce --preset scaling --out runs/scaling --records docs/scaling.json --record-only --commit",
          "```", "", "Plan (cell: samples per protocol, in this order): " +
