@@ -162,6 +162,12 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert sigma == delta / err and nu == fr["nu"] - fl["nu"]
     assert (f"| 1600 | {scaling._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | "
             f"{scaling._fmt(delta, err, 3)} | {sigma:+.1f} |") in md
+    # the trend table: one row per protocol and exponent and per contrast, then the verdict from the contrasts
+    trends = scaling.q2_trends(scaling.ladder(data))
+    assert [t["label"] for t in trends][-2:] == ["Δν (frictional − frictionless)", "Δη (frictional − frictionless)"]
+    for t in trends:
+        assert f"| {t['label']} | {scaling._trend_cell(t['all'])} | {scaling._trend_cell(t['large'])} |" in md
+    assert "**Q2 verdict (so far):** " + scaling.q2_verdict(trends) in md
 
 
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
@@ -292,3 +298,32 @@ def test_a_campaign_on_an_empty_out_does_not_rerun_recorded_samples(tmp_path, mo
                               overrides={"workers": 2})
     assert calls == [2]
     assert scaling.recorded_samples(tmp_path / "none.json", "n400-r3e-4") == frozenset()
+
+
+def test_trend_slope_and_error_match_numpy_polyfit_and_scatter_beyond_the_errors_widens_the_error():
+    n = np.array([400, 1600, 3200, 6400])
+    err = np.array([0.03, 0.06, 0.04, 0.05])
+    x = np.log(n)
+    for y, scaled in ((0.1 + 0.2 * x + np.array([0.01, -0.02, 0.01, 0.0]), False),  # χ²/dof < 1: errors as given
+                      (0.1 + 0.2 * x + np.array([0.2, -0.3, 0.25, -0.1]), True)):  # χ²/dof ≫ 1: scaled
+        t = scaling._trend(list(zip(n, y, err)))
+        coef, cov = np.polyfit(x, y, 1, w=1 / err, cov=True if scaled else "unscaled")
+        assert math.isclose(t["slope_per_ln_n"], coef[0], rel_tol=1e-10)
+        assert math.isclose(t["err"], math.sqrt(cov[0, 0]), rel_tol=1e-10)
+        assert t["dof"] == 2 and (t["chi2"] > 2) == scaled
+    assert scaling._trend([(400, 1.0, 0.1)]) is None  # one N: no slope
+    assert scaling._trend([(400, 1.0, 0.1), (1600, 2.0, None)]) is None  # a point without an error is left out
+
+
+def test_q2_verdict_reads_the_contrast_slopes_over_the_larger_n_against_the_paper_sign():
+    def row(label, sign, sigma):
+        return {"label": label, "paper_sign": sign, "all": None,
+                "large": {"slope_per_ln_n": sigma, "err": 1.0, "sigma": sigma, "chi2": 0.0, "dof": 0,
+                          "n_values": [1600, 3200]}}
+
+    text = scaling.q2_verdict([row("frictional ν", None, 9.0), row("Δν", +1, 2.5), row("Δη", -1, 2.5)])
+    assert text == ("Δν grows the paper's way (+2.5σ over N = 1600, 3200); "
+                    "Δη moves against the paper's way (+2.5σ over N = 1600, 3200).")
+    assert "no trend beyond 2σ" in scaling.q2_verdict([row("Δη", -1, -1.9)])
+    assert scaling.q2_verdict([{"label": "Δν", "paper_sign": 1, "all": None, "large": None}]).startswith(
+        "Δν: fewer than two N")

@@ -665,7 +665,10 @@ def q1_comparison(data: dict, n: int = 400) -> list[dict]:
 
 
 def _trend(points):
-    """Weighted least-squares slope of y against ln N, its error and σ-level; points: (N, y, err)."""
+    """Weighted least-squares slope of y against ln N, its error and σ-level; points: (N, y, err).
+
+    With more than two N the error is scaled by √(χ²/dof) where that exceeds 1 (the Particle Data Group's
+    scale factor), so points that scatter about the line beyond their errors do not give a sharp slope."""
     pts = [(n, y, e) for n, y, e in points if y is not None and e is not None and e > 0]
     if len(pts) < 2:
         return None
@@ -674,9 +677,13 @@ def _trend(points):
     w = 1.0 / np.array([p[2] for p in pts]) ** 2
     A = np.stack([np.ones_like(x), x], axis=1)
     cov = np.linalg.inv(A.T @ (w[:, None] * A))
-    slope = float((cov @ (A.T @ (w * y)))[1])
-    err = float(math.sqrt(cov[1, 1]))
-    return {"slope_per_ln_n": slope, "err": err, "sigma": slope / err, "n_values": [int(p[0]) for p in pts]}
+    coef = cov @ (A.T @ (w * y))
+    dof = len(pts) - 2
+    chi2 = float(np.sum(w * (y - A @ coef) ** 2))
+    scale = math.sqrt(max(1.0, chi2 / dof)) if dof > 0 else 1.0
+    slope, err = float(coef[1]), scale * float(math.sqrt(cov[1, 1]))
+    return {"slope_per_ln_n": slope, "err": err, "sigma": slope / err, "chi2": chi2, "dof": dof,
+            "n_values": [int(p[0]) for p in pts]}
 
 
 def ladder(data: dict) -> dict:
@@ -884,7 +891,21 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
             L.append(f"| {d['n']} | " + " | ".join(
                 f"{_fmt(v, e, 3)} | {'–' if sig is None else f'{sig:+.1f}'}" for v, e, sig in (d["nu"], d["eta"])) + " |")
     L += ["", f"![S_P by N]({figs[0].relative_to(md_path.parent)})", "",
-          f"![nu and eta by N]({figs[1].relative_to(md_path.parent)})", "", "**Q2 verdict (so far):** " + q2_verdict(lad), ""]
+          f"![nu and eta by N]({figs[1].relative_to(md_path.parent)})", ""]
+    trends = q2_trends(lad)
+    every = sorted({n for rows in lad.values() for n, _ in rows})
+    n_small = min(c["n"] for c in CELLS.values())
+    small = analysis_parameters(n_small)
+    k_lo, k_hi = max(small["nu_range"][0], small["k_range"][0]), small["nu_range"][1]
+    L += ["Trend with N: weighted least-squares slope against ln N, its error scaled by √(χ²/dof) where that "
+          f"exceeds 1. Below N = {Q2_COMPARABLE_N} the fit ranges are too short to compare (N = {n_small}: ν "
+          f"over k {k_lo:.2g}–{k_hi:.2g}, η over R {small['eta_range'][0]:.2g}–{small['eta_range'][1]:.2g}), so "
+          "the slope is also given over the larger N alone. The paper needs Δν to grow to ≈ +1 and Δη to fall to "
+          "≈ −1 by N = 16000.", "",
+          f"| quantity | slope over N = {', '.join(map(str, every))} | slope over N ≥ {Q2_COMPARABLE_N} |",
+          "|---|---|---|"]
+    L += [f"| {r['label']} | {_trend_cell(r['all'])} | {_trend_cell(r['large'])} |" for r in trends]
+    L += ["", "**Q2 verdict (so far):** " + q2_verdict(trends), ""]
     md_path.write_text("\n".join(L) + "\n")
     return md_path
 
@@ -929,14 +950,42 @@ def q1_verdict(rows: list[dict]) -> str:
     return "; ".join(parts) + "." if parts else "no comparison with errors yet."
 
 
-def q2_verdict(lad: dict) -> str:
+GREEK = {"nu": "ν", "eta": "η"}
+Q2_COMPARABLE_N = 1600  # below it the ν and η fit ranges are too short to compare (N = 400: k 0.38–1.87, R 1.7–4.1)
+
+
+def q2_trends(lad: dict) -> list[dict]:
+    """Each protocol's ν and η, and their frictional − frictionless differences, against ln N: per quantity
+    its label, the paper's sign of the slope (None where the paper has no size trend), and ``_trend`` over
+    every N and over N ≥ Q2_COMPARABLE_N. The paper's claim is the contrast, and a fit-range effect that
+    both protocols share cancels in it."""
+    rows = [(f"{SHORT[proto]} {GREEK[name]}", None, [(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in r])
+            for proto, r in lad.items() for name in ("nu", "eta")]
+    diffs = protocol_differences(lad)
+    rows += [(f"Δ{GREEK[name]} (frictional − frictionless)", sign, [(d["n"], *d[name][:2]) for d in diffs])
+             for name, sign in (("nu", +1), ("eta", -1))]
+    return [{"label": label, "paper_sign": sign, "all": _trend(pts),
+             "large": _trend([p for p in pts if p[0] >= Q2_COMPARABLE_N])} for label, sign, pts in rows]
+
+
+def _trend_cell(t) -> str:
+    if t is None:
+        return "–"
+    fit = f", χ²/dof {t['chi2']:.1f}/{t['dof']}" if t["dof"] > 0 else ""
+    return f"{t['slope_per_ln_n']:+.3f} ± {t['err']:.3f} ({t['sigma']:+.1f}σ{fit})"
+
+
+def q2_verdict(trends: list[dict]) -> str:
+    """One line: does the frictional − frictionless contrast grow with N the paper's way, over N ≥ 1600?"""
     parts = []
-    for proto, rows in lad.items():
-        for name in ("nu", "eta"):
-            t = _trend([(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in rows])
-            if t is None:
-                parts.append(f"{SHORT[proto]} {name}: fewer than two N with an error")
-            else:
-                parts.append(f"{SHORT[proto]} {name}: d{name}/d ln N = {t['slope_per_ln_n']:+.3f} ± {t['err']:.3f} "
-                             f"({t['sigma']:+.1f}σ) over N = {', '.join(map(str, t['n_values']))}")
+    for row in trends:
+        if row["paper_sign"] is None:
+            continue
+        t = row["large"]
+        if t is None:
+            parts.append(f"{row['label']}: fewer than two N ≥ {Q2_COMPARABLE_N} with an error")
+            continue
+        way = ("grows the paper's way" if t["sigma"] * row["paper_sign"] > 2 else
+               "moves against the paper's way" if t["sigma"] * row["paper_sign"] < -2 else "no trend beyond 2σ")
+        parts.append(f"{row['label']} {way} ({t['sigma']:+.1f}σ over N = {', '.join(map(str, t['n_values']))})")
     return "; ".join(parts) + "."
