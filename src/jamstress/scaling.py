@@ -951,7 +951,7 @@ def q1_verdict(rows: list[dict]) -> str:
 
 
 GREEK = {"nu": "ν", "eta": "η"}
-Q2_COMPARABLE_N = 1600  # below it the ν and η fit ranges are too short to compare (N = 400: k 0.38–1.87, R 1.7–4.1)
+Q2_COMPARABLE_N = 1600  # below it the ν and η fit ranges are too short to compare (the report prints N = 400's)
 
 
 def q2_trends(lad: dict) -> list[dict]:
