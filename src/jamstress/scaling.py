@@ -44,6 +44,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import JamstressError, fail
+from .report import PAPER
 
 RECORDS_VERSION = 1
 PROTOCOL_NAMES = ("frictional", "frictionless-until-jamming")
@@ -589,7 +590,8 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
 Q1_RADII = (0, 4, 7)  # indices into the radii of an N: one diameter, the middle, L/4
 Q1_QUANTITIES = ("packing_fraction", "jamming_packing_fraction", "z_mechanical", "sp0", "sp1", "sp2",
                  "vp0", "vp1", "vp2")
-PAPER = {"frictional": {"nu": 1.0, "eta": 1.0}, "frictionless-until-jamming": {"nu": 0.0, "eta": 2.0}}
+# the paper's frictional − frictionless-until-jamming differences of ν and η at N = 16000 (from report.PAPER)
+PAPER_CONTRAST = {name: PAPER[PROTOCOL_NAMES[0]][name] - PAPER[PROTOCOL_NAMES[1]][name] for name in ("nu", "eta")}
 SHORT = {"frictional": "frictional", "frictionless-until-jamming": "frictionless until jamming"}
 
 
@@ -791,7 +793,6 @@ def running_samples(runs) -> list[dict]:
 def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
     """scaling.md (status, Q1 table and verdict, Q2 table and trend) and the two figures, from the records alone;
     with ``runs`` (the campaign's run directories) also how far the unfinished samples have got."""
-    from .report import PAPER
     records = Path(records)
     data = load_records(records)
     md_path = Path(md_path) if md_path is not None else records.with_suffix(".md")
@@ -885,8 +886,9 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
                      f"{_fmt(en['nu'], en['nu_err'], 3)} | {_fmt(en['eta'], en['eta_err'], 3)} |")
     diffs = protocol_differences(lad)
     if diffs:
-        L += ["", "Frictional − frictionless until jamming (errors combined in quadrature; the paper: Δν ≈ +1, "
-              "Δη ≈ −1 at N = 16000):", "", "| N | Δν | σ | Δη | σ |", "|---|---|---|---|---|"]
+        L += ["", "Frictional − frictionless until jamming (errors combined in quadrature; the paper: "
+              f"Δν ≈ {_signed(PAPER_CONTRAST['nu'])}, Δη ≈ {_signed(PAPER_CONTRAST['eta'])} at N = 16000):", "",
+              "| N | Δν | σ | Δη | σ |", "|---|---|---|---|---|"]
         for d in diffs:
             L.append(f"| {d['n']} | " + " | ".join(
                 f"{_fmt(v, e, 3)} | {'–' if sig is None else f'{sig:+.1f}'}" for v, e, sig in (d["nu"], d["eta"])) + " |")
@@ -900,8 +902,8 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
     L += ["Trend with N: weighted least-squares slope against ln N, its error scaled by √(χ²/dof) where that "
           f"exceeds 1. Below N = {Q2_COMPARABLE_N} the fit ranges are too short to compare (N = {n_small}: ν "
           f"over k {k_lo:.2g}–{k_hi:.2g}, η over R {small['eta_range'][0]:.2g}–{small['eta_range'][1]:.2g}), so "
-          "the slope is also given over the larger N alone. The paper needs Δν to grow to ≈ +1 and Δη to fall to "
-          "≈ −1 by N = 16000.", "",
+          "the slope is also given over the larger N alone. The paper needs Δν to grow to ≈ "
+          f"{_signed(PAPER_CONTRAST['nu'])} and Δη to fall to ≈ {_signed(PAPER_CONTRAST['eta'])} by N = 16000.", "",
           f"| quantity | slope over N = {', '.join(map(str, every))} | slope over N ≥ {Q2_COMPARABLE_N} |",
           "|---|---|---|"]
     L += [f"| {r['label']} | {_trend_cell(r['all'])} | {_trend_cell(r['large'])} |" for r in trends]
@@ -962,10 +964,15 @@ def q2_trends(lad: dict) -> list[dict]:
     rows = [(f"{SHORT[proto]} {GREEK[name]}", None, [(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in r])
             for proto, r in lad.items() for name in ("nu", "eta")]
     diffs = protocol_differences(lad)
-    rows += [(f"Δ{GREEK[name]} (frictional − frictionless)", sign, [(d["n"], *d[name][:2]) for d in diffs])
-             for name, sign in (("nu", +1), ("eta", -1))]
+    rows += [(f"Δ{GREEK[name]} (frictional − frictionless)", math.copysign(1.0, PAPER_CONTRAST[name]),
+              [(d["n"], *d[name][:2]) for d in diffs]) for name in ("nu", "eta")]
     return [{"label": label, "paper_sign": sign, "all": _trend(pts),
              "large": _trend([p for p in pts if p[0] >= Q2_COMPARABLE_N])} for label, sign, pts in rows]
+
+
+def _signed(value: float) -> str:
+    """``value`` with its sign, as the report prints it (+1, −1)."""
+    return f"{value:+g}".replace("-", "−")
 
 
 def _trend_cell(t) -> str:
