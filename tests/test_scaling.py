@@ -266,6 +266,18 @@ def _record_slowly(runs, records, cell):
     scaling.record_and_commit(runs, records, [cell], commit=False)
 
 
+def test_record_only_records_finished_samples_and_writes_the_report_even_when_nothing_is_new(tmp_path):
+    runs, records = tmp_path / "runs", tmp_path / "scaling.json"
+    _finished_sample(runs / "runs", "n400-r3e-4")
+    scaling.reproduce_scaling(runs, records=records, cell="n400-r3e-4", record_only=True, quiet=True)
+    assert scaling.recorded_samples(records, "n400-r3e-4") == {("frictional", 1)}
+    report = records.parent / "scaling.md"
+    report.unlink()
+    scaling.reproduce_scaling(runs, records=records, record_only=True, quiet=True)
+    assert report.exists()
+    assert scaling.recorded_samples(records, "n400-r3e-4") == {("frictional", 1)}
+
+
 def test_campaign_processes_recording_different_cells_into_one_records_file_lose_no_sample(tmp_path):
     """Two campaign processes (one per cell) that finish a sample at the same moment both end up in the
     records: records_lock serialises read, change and write of the records file."""

@@ -406,17 +406,20 @@ def _report_files(md: Path) -> list[Path]:
     return [md, *sorted((md.parent / "figures").glob("scaling_*.png"))]
 
 
-def record_and_commit(runs, records, cells=None, commit: bool = True, out_label: str | None = None) -> list[str]:
-    """``record``; when there are new samples, regenerate the report next to the records (``write_report``)
-    and, with ``commit``, git-commit records, report and figures; all under ``records_lock``."""
+def record_and_commit(runs, records, cells=None, commit: bool = True, out_label: str | None = None,
+                      report_always: bool = False) -> tuple[list[str], Path | None]:
+    """``record``; when there are new samples (or ``report_always``), regenerate the report next to the records
+    (``write_report``) and, with ``commit``, git-commit records, report and figures; all under ``records_lock``.
+    Returns the new sample keys and the report written (None when none was)."""
+    md = None
     with records_lock(records):
         new = record(runs, records, cells, out_label)
-        if new:
+        if new or report_always:
             md = write_report(records, runs=runs)
             if commit:
-                commit_paths(records, _report_files(md),
-                             _commit_message(records, new))
-    return new
+                commit_paths(records, _report_files(md), _commit_message(records, new) if new
+                             else "docs/scaling.md: report regenerated from the records")
+    return new, md
 
 
 # ---------------------------------------------------------------------------- running
@@ -497,7 +500,7 @@ def recorded_samples(records, cell: str) -> frozenset:
 def _record_logged(out: Path, records, cell: str, commit: bool, log) -> None:
     """record_and_commit while samples run: a failure is logged (the samples go on; record later)."""
     try:
-        new = record_and_commit(out / "runs", records, [cell], commit, str(out))
+        new, _ = record_and_commit(out / "runs", records, [cell], commit, str(out))
     except Exception as exc:  # noqa: BLE001 - never stop a running campaign for its bookkeeping
         if log:
             log(f"recording failed ({type(exc).__name__}: {exc}); run --record-only later")
@@ -572,12 +575,8 @@ def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_ran
     elif record_only:
         if cell is not None:
             _cell(cell)
-        with records_lock(records):
-            new = record(out / "runs", records, [cell] if cell else None, str(out))
-            md = write_report(records, runs=out / "runs")
-            if commit:
-                commit_paths(records, _report_files(md),
-                             _commit_message(records, new) if new else "docs/scaling.md: report regenerated from the records")
+        new, md = record_and_commit(out / "runs", records, [cell] if cell else None, commit, str(out),
+                                    report_always=True)
         log(f"recorded {', '.join(new) if new else 'nothing new'}; report {md}")
     else:
         record_and_commit(out / "runs", records, [cell] if cell else None, commit, str(out))
