@@ -50,6 +50,7 @@ RECORDS_VERSION = 1
 PROTOCOL_NAMES = ("frictional", "frictionless-until-jamming")
 MASTER_SEED = 1
 START_PACKING_FRACTION = 0.5
+JACKKNIFE_MIN_SAMPLES = 3  # fewer samples: ν carries its fit error
 # the calibrated model of docs/calibration.md (kn and the rest at the library defaults)
 MODEL = {"mu": 1.0, "gamma_n": 5e4}
 DT = 1e-4
@@ -228,14 +229,14 @@ def ensemble_from_records(entry: dict) -> dict:
                  "k_hi": _nan_to_none(np.asarray(a["k_edges"][1:])[keep]), "counts": [int(c) for c in counts[keep]],
                  "S": _nan_to_none(Sk), "S_err": _nan_to_none(Se), "S_over_P2": _nan_to_none(Sk / P2),
                  "S_over_P2_err": _nan_to_none(Se / P2)}
-    # ν: fit of the ensemble S_P; error: jackknife over samples (>= 3), else the fit's
+    # ν: fit of the ensemble S_P; error: jackknife over samples (JACKKNIFE_MIN_SAMPLES), else the fit's
     yerr = Se if np.any(np.isfinite(Se)) else None
     out["nu"] = out["nu_err"] = None
     out["nu_error_kind"] = ""
     try:
         f = st.fit_exponent(k, Sk, yerr, tuple(a["nu_range"]))
         out["nu"], out["nu_err"], out["nu_error_kind"] = -f.slope, f.slope_err, "fit"
-        if len(samples) >= 3:
+        if len(samples) >= JACKKNIFE_MIN_SAMPLES:
             loo = []
             for s in range(len(samples)):
                 m, _ = _shell_mean(np.delete(S, s, axis=0))
@@ -708,6 +709,7 @@ def write_figures(data: dict, figdir) -> list[Path]:
     """scaling_sp.png (S_P/⟨P⟩² for every N, both protocols, k⁻¹ guide) and scaling_exponents.png (ν, η vs N)."""
     from . import plotting  # noqa: F401 - selects the Agg backend
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     figdir = Path(figdir)
     figdir.mkdir(parents=True, exist_ok=True)
@@ -748,18 +750,23 @@ def write_figures(data: dict, figdir) -> list[Path]:
         for proto, rows in lad.items():
             pts = [(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in rows
                    if e["ensemble"].get(name) is not None]
-            if pts:
-                ax.errorbar([p[0] for p in pts], [p[1] for p in pts],
+            if pts:  # the frictionless points 5 % to the right, so equal values do not hide each other
+                shift = 1.0 if proto == "frictional" else 1.05
+                ax.errorbar([p[0] * shift for p in pts], [p[1] for p in pts],
                             yerr=[np.nan if p[2] is None else p[2] for p in pts],
                             fmt="o-" if proto == "frictional" else "s--", capsize=3,
                             color="tab:red" if proto == "frictional" else "tab:blue", label=SHORT[proto])
             ax.axhline(PAPER[proto][name], color="tab:red" if proto == "frictional" else "tab:blue", lw=0.8, ls=":")
         ax.set_xscale("log")
+        ladder_n = sorted({n for rows in lad.values() for n, _ in rows})
+        ax.set_xticks(ladder_n, [str(n) for n in ladder_n])
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("N (disks)")
         ax.set_ylabel(label)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    fig.suptitle("exponents vs N (jackknife errors; dotted: the paper at N = 16000)", fontsize=9)
+    fig.suptitle(f"exponents vs N (jackknife errors; fit errors below {JACKKNIFE_MIN_SAMPLES} samples; "
+                 "dotted: the paper at N = 16000)", fontsize=9)
     fig.tight_layout()
     paths.append(figdir / "scaling_exponents.png")
     fig.savefig(paths[1], dpi=120)
@@ -802,7 +809,7 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
          "(the per-sample records; packing files are not in git). Model: μ 1, γ_n 5e4, dt 1e-4 (docs/calibration.md), "
          f"kn 2e5, target P 72, dilute start φ {START_PACKING_FRACTION}, master seed {MASTER_SEED} for both protocols "
          "(sample i of both starts from the same packing). Errors are standard errors over samples; ν and η errors "
-         "are jackknife over samples (≥ 3 samples), else fit errors.", "",
+         f"are jackknife over samples (≥ {JACKKNIFE_MIN_SAMPLES} samples), else fit errors.", "",
          "Run, resume and record (one worker unless `--workers`; rerunning resumes: finished samples are kept, interrupted ones "
          "continue from their checkpoints, samples the records hold are not run again, so an empty --out "
          "goes on where the records end; a cell, protocol and sample range can be run alone, and processes running "
