@@ -267,13 +267,13 @@ def _record_slowly(runs, records, cell):
 
 
 def test_record_only_records_finished_samples_and_writes_the_report_even_when_nothing_is_new(tmp_path):
-    runs, records = tmp_path / "runs", tmp_path / "scaling.json"
-    _finished_sample(runs / "runs", "n400-r3e-4")
-    scaling.reproduce_scaling(runs, records=records, cell="n400-r3e-4", record_only=True, quiet=True)
+    out, records = tmp_path / "out", tmp_path / "scaling.json"
+    _finished_sample(out / "runs", "n400-r3e-4")
+    scaling.reproduce_scaling(out, records=records, cell="n400-r3e-4", record_only=True, quiet=True)
     assert scaling.recorded_samples(records, "n400-r3e-4") == {("frictional", 1)}
     report = records.parent / "scaling.md"
     report.unlink()
-    scaling.reproduce_scaling(runs, records=records, record_only=True, quiet=True)
+    scaling.reproduce_scaling(out, records=records, record_only=True, quiet=True)
     assert report.exists()
     assert scaling.recorded_samples(records, "n400-r3e-4") == {("frictional", 1)}
 

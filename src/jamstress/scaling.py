@@ -229,7 +229,7 @@ def ensemble_from_records(entry: dict) -> dict:
                  "k_hi": _nan_to_none(np.asarray(a["k_edges"][1:])[keep]), "counts": [int(c) for c in counts[keep]],
                  "S": _nan_to_none(Sk), "S_err": _nan_to_none(Se), "S_over_P2": _nan_to_none(Sk / P2),
                  "S_over_P2_err": _nan_to_none(Se / P2)}
-    # ν: fit of the ensemble S_P; error: jackknife over samples (JACKKNIFE_MIN_SAMPLES), else the fit's
+    # ν: fit of the ensemble S_P; error: jackknife over samples (at least JACKKNIFE_MIN_SAMPLES), else the fit's
     yerr = Se if np.any(np.isfinite(Se)) else None
     out["nu"] = out["nu_err"] = None
     out["nu_error_kind"] = ""
