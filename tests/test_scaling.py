@@ -170,6 +170,29 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert "**Q2 verdict (so far):** " + scaling.q2_verdict(trends) in md
 
 
+def test_an_n_with_fit_errors_only_is_marked_and_left_out_of_the_trend(tmp_path):
+    """With fewer than JACKKNIFE_MIN_SAMPLES samples ν and η carry fit errors (from one or two samples' per-bin
+    spreads), which understate the error: the report marks them and the trend leaves that N out."""
+    rng = np.random.default_rng(8)
+    entries = {}
+    for cell, samples in (("n1600-r3e-4", 4), ("n3200-r3e-4", 4), ("n6400-r3e-4", 2)):
+        for proto, phi in (("frictional", 0.824), ("frictionless-until-jamming", 0.854)):
+            entries[scaling.entry_key(cell, proto)] = _fake_entry(cell, proto, phi, rng, samples)
+    records = tmp_path / "scaling.json"
+    scaling.save_records(records, {"version": scaling.RECORDS_VERSION, "entries": entries})
+    md = scaling.write_report(records).read_text()
+    lad = scaling.ladder(scaling.load_records(records))
+    assert [e["ensemble"]["nu_error_kind"] for _, e in lad["frictional"]] == ["jackknife", "jackknife", "fit"]
+    trends = scaling.q2_trends(lad)
+    assert all(t["all"]["n_values"] == [1600, 3200] for t in trends)
+    d6400 = scaling.protocol_differences(lad)[-1]
+    assert d6400["n"] == 6400 and d6400["jackknife"] == {"nu": False, "eta": False}
+    assert f"| 6400 | {scaling._fmt(*d6400['nu'][:2], 3)} | {d6400['nu'][2]:+.1f} (fit) |" in md
+    e6400 = lad["frictional"][-1][1]["ensemble"]
+    assert f"{scaling._fmt(e6400['nu'], e6400['nu_err'], 3)} (fit) |" in md
+    assert "| quantity | slope over N = 1600, 3200 (jackknife errors) |" in md
+
+
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
 # When an engine change alters bits on purpose, re-record it (one command, then commit docs/scaling.*):
 #   jamstress reproduce --preset scaling --cell n400-r3e-4 --protocol frictional --sample-range 0:1 \

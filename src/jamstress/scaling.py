@@ -68,8 +68,9 @@ CELLS = {f"n{n}-{rung}": {"n": n, "rung": rung, "question": "Q1" if n <= 800 els
                           (6400, ("r3e-4",)), (16000, ("r3e-4",)))
          for rung in rungs}
 # the campaign's order: (cell, samples per protocol); a cell listed twice grows on its second visit
+# n16000 gets JACKKNIFE_MIN_SAMPLES (the issue asks for at least 2): the fewest whose ν, η errors enter the trend
 PLAN = [("n400-r3e-4", 4), ("n400-r1e-4", 4), ("n400-paper", 2), ("n1600-r3e-4", 8), ("n3200-r3e-4", 8),
-        ("n6400-r3e-4", 8), ("n16000-r3e-4", 2), ("n400-r3e-4", 8), ("n400-r1e-4", 8)]
+        ("n6400-r3e-4", 8), ("n16000-r3e-4", JACKKNIFE_MIN_SAMPLES), ("n400-r3e-4", 8), ("n400-r1e-4", 8)]
 ANALYSIS = {"n_bins": 16, "n_max": 64, "tol": 1e-10, "n_radii": 8, "phi_low": 0.78, "phi_high": 0.87}
 RADII = (0.35, 0.49)  # the dilute start's two radii, half of each (PackingConfig defaults)
 
@@ -889,7 +890,8 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
             en = e["ensemble"]
             L.append(f"| {n} | {SHORT[proto]} | {en['n_samples']} | {_fmt(*en['packing_fraction'])} | "
                      f"{_fmt(*en['jamming_packing_fraction'])} | {_fmt(*en['z_mechanical'])} | "
-                     f"{_fmt(en['nu'], en['nu_err'], 3)} | {_fmt(en['eta'], en['eta_err'], 3)} |")
+                     f"{_fmt(en['nu'], en['nu_err'], 3)}{_fit_mark(en, 'nu')} | "
+                     f"{_fmt(en['eta'], en['eta_err'], 3)}{_fit_mark(en, 'eta')} |")
     diffs = protocol_differences(lad)
     if diffs:
         L += ["", "Frictional − frictionless until jamming (errors combined in quadrature; the paper: "
@@ -897,11 +899,14 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
               "| N | Δν | σ | Δη | σ |", "|---|---|---|---|---|"]
         for d in diffs:
             L.append(f"| {d['n']} | " + " | ".join(
-                f"{_fmt(v, e, 3)} | {'–' if sig is None else f'{sig:+.1f}'}" for v, e, sig in (d["nu"], d["eta"])) + " |")
-    L += ["", f"![S_P by N]({figs[0].relative_to(md_path.parent)})", "",
+                f"{_fmt(v, e, 3)} | {'–' if sig is None else f'{sig:+.1f}'}{'' if d['jackknife'][name] or sig is None else ' (fit)'}"
+                for name, (v, e, sig) in ((nm, d[nm]) for nm in ("nu", "eta"))) + " |")
+    L += ["", f"(fit): fewer than {JACKKNIFE_MIN_SAMPLES} samples, so the error is the fit's, from the per-bin "
+          "spread of one or two samples; it understates the error and is left out of the trend below.",
+          "", f"![S_P by N]({figs[0].relative_to(md_path.parent)})", "",
           f"![nu and eta by N]({figs[1].relative_to(md_path.parent)})", ""]
     trends = q2_trends(lad)
-    every = sorted({n for rows in lad.values() for n, _ in rows})
+    every = sorted({n for t in trends for n in (t["all"] or {}).get("n_values", [])})
     n_small = min(c["n"] for c in CELLS.values())
     small = analysis_parameters(n_small)
     k_lo, k_hi = max(small["nu_range"][0], small["k_range"][0]), small["nu_range"][1]
@@ -910,7 +915,7 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
           f"over k {k_lo:.2g}–{k_hi:.2g}, η over R {small['eta_range'][0]:.2g}–{small['eta_range'][1]:.2g}), so "
           "the slope is also given over the larger N alone. The paper needs Δν to grow to ≈ "
           f"{_signed(PAPER_CONTRAST['nu'])} and Δη to fall to ≈ {_signed(PAPER_CONTRAST['eta'])} by N = 16000.", "",
-          f"| quantity | slope over N = {', '.join(map(str, every))} | slope over N ≥ {Q2_COMPARABLE_N} |",
+          f"| quantity | slope over N = {', '.join(map(str, every))} (jackknife errors) | slope over N ≥ {Q2_COMPARABLE_N} |",
           "|---|---|---|"]
     L += [f"| {r['label']} | {_trend_cell(r['all'])} | {_trend_cell(r['large'])} |" for r in trends]
     L += ["", "**Q2 verdict (so far):** " + q2_verdict(trends), ""]
@@ -918,13 +923,19 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
     return md_path
 
 
+def _jackknifed(ensemble: dict, name: str) -> bool:
+    """Whether the ensemble's ``name`` (ν or η) error is the jackknife over samples, not a fit error."""
+    return ensemble.get(f"{name}_error_kind") == "jackknife"
+
+
 def protocol_differences(lad: dict) -> list[dict]:
     """Per N with both protocols: frictional − frictionless-until-jamming ν and η, their errors (the two
-    protocols' errors combined in quadrature) and σ-levels."""
+    protocols' errors combined in quadrature) and σ-levels; ``jackknife``: name -> both errors are jackknife."""
     by_n = [dict(rows) for rows in (lad[p] for p in PROTOCOL_NAMES)]
     out = []
     for n in sorted(by_n[0].keys() & by_n[1].keys()):
-        row = {"n": n}
+        row = {"n": n, "jackknife": {name: all(_jackknifed(by[n]["ensemble"], name) for by in by_n)
+                                     for name in ("nu", "eta")}}
         for name in ("nu", "eta"):
             (a, ea), (b, eb) = ((e["ensemble"][name], e["ensemble"][f"{name}_err"]) for e in (by_n[0][n], by_n[1][n]))
             ok = None not in (a, b, ea, eb)
@@ -966,14 +977,21 @@ def q2_trends(lad: dict) -> list[dict]:
     """Each protocol's ν and η, and their frictional − frictionless differences, against ln N: per quantity
     its label, the paper's sign of the slope (None where the paper has no size trend), and ``_trend`` over
     every N and over N ≥ Q2_COMPARABLE_N. The paper's claim is the contrast, and a fit-range effect that
-    both protocols share cancels in it."""
-    rows = [(f"{SHORT[proto]} {GREEK[name]}", None, [(n, e["ensemble"][name], e["ensemble"][f"{name}_err"]) for n, e in r])
+    both protocols share cancels in it. Only jackknife errors enter: with fewer than JACKKNIFE_MIN_SAMPLES
+    samples the fit error rests on per-bin spreads of one or two samples and understates the error."""
+    rows = [(f"{SHORT[proto]} {GREEK[name]}", None, [(n, e["ensemble"][name], e["ensemble"][f"{name}_err"])
+                                                     for n, e in r if _jackknifed(e["ensemble"], name)])
             for proto, r in lad.items() for name in ("nu", "eta")]
     diffs = protocol_differences(lad)
     rows += [(f"Δ{GREEK[name]} (frictional − frictionless)", math.copysign(1.0, PAPER_CONTRAST[name]),
-              [(d["n"], *d[name][:2]) for d in diffs]) for name in ("nu", "eta")]
+              [(d["n"], *d[name][:2]) for d in diffs if d["jackknife"][name]]) for name in ("nu", "eta")]
     return [{"label": label, "paper_sign": sign, "all": _trend(pts),
              "large": _trend([p for p in pts if p[0] >= Q2_COMPARABLE_N])} for label, sign, pts in rows]
+
+
+def _fit_mark(ensemble: dict, name: str) -> str:
+    """' (fit)' after a Q2 table's ν or η whose error is a fit error (fewer than JACKKNIFE_MIN_SAMPLES samples)."""
+    return "" if ensemble.get(name) is None or _jackknifed(ensemble, name) else " (fit)"
 
 
 def _signed(value: float) -> str:
@@ -996,7 +1014,7 @@ def q2_verdict(trends: list[dict]) -> str:
             continue
         t = row["large"]
         if t is None:
-            parts.append(f"{row['label']}: fewer than two N ≥ {Q2_COMPARABLE_N} with an error")
+            parts.append(f"{row['label']}: fewer than two N ≥ {Q2_COMPARABLE_N} with jackknife errors")
             continue
         way = ("grows the paper's way" if t["sigma"] * row["paper_sign"] > 2 else
                "moves against the paper's way" if t["sigma"] * row["paper_sign"] < -2 else "no trend beyond 2σ")
