@@ -160,8 +160,9 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert delta == fr["eta"] - fl["eta"] and err == math.hypot(fr["eta_err"], fl["eta_err"])
     nu, nu_err, nu_sigma = d1600["nu"]
     assert sigma == delta / err and nu == fr["nu"] - fl["nu"]
-    assert (f"| 1600 | {scaling._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | "
-            f"{scaling._fmt(delta, err, 3)} | {sigma:+.1f} |") in md
+    paired = d1600["paired"]
+    assert (f"| 1600 | {scaling._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | {paired['nu']:.2g} | "
+            f"{scaling._fmt(delta, err, 3)} | {sigma:+.1f} | {paired['eta']:.2g} |") in md
     # the trend table: one row per protocol and exponent and per contrast, then the verdict from the contrasts
     trends = scaling.q2_trends(scaling.ladder(data))
     assert [t["label"] for t in trends][-2:] == ["Δν (frictional − frictionless)", "Δη (frictional − frictionless)"]
@@ -192,6 +193,33 @@ def test_an_n_with_fit_errors_only_is_marked_and_left_out_of_the_trend(tmp_path)
     assert f"{scaling._fmt(e6400['nu'], e6400['nu_err'], 3)} (fit) |" in md
     assert "| quantity | slope over N = 1600, 3200 (jackknife errors) |" in md
 
+
+
+def test_paired_jackknife_cancels_what_both_protocols_share_and_needs_the_same_samples():
+    """The paired error leaves pair i out of both protocols at once: a frictionless ensemble whose samples
+    are the frictional ones scaled by one constant (identical fluctuations, so every leave-one-out exponent
+    is the same) has a paired error of zero, where the quadrature sum is √2 × the jackknife error. The
+    leave-one-out values are those of the ensemble's own jackknife."""
+    rng = np.random.default_rng(11)
+    fr = _fake_entry("n1600-r3e-4", "frictional", 0.824, rng, samples=5)
+    fl = json.loads(json.dumps(fr))
+    fl["protocol"] = "frictionless-until-jamming"
+    for s in fl["samples"]:
+        s["sp"]["S"] = [2.5 * v for v in s["sp"]["S"]]
+        s["vp"]["within"] = [2.5 * v for v in s["vp"]["within"]]
+    fl["ensemble"] = scaling.ensemble_from_records(fl)
+    loo = scaling.leave_one_out_exponents(fr)
+    assert loo["indices"] == [0, 1, 2, 3, 4]
+    for name in ("nu", "eta"):
+        assert scaling._jackknife(loo[name]) == pytest.approx(fr["ensemble"][f"{name}_err"], rel=1e-12)
+    lad = {"frictional": [(1600, fr)], "frictionless-until-jamming": [(1600, fl)]}
+    (d,) = scaling.protocol_differences(lad)
+    for name in ("nu", "eta"):
+        assert d[name][1] == pytest.approx(math.sqrt(2) * fr["ensemble"][f"{name}_err"], rel=1e-9)
+        assert d[name][1] > 0.01 and d["paired"][name] == pytest.approx(0.0, abs=1e-9)
+    fl["samples"] = fl["samples"][1:]  # pairs no longer complete: no paired error
+    fl["ensemble"] = scaling.ensemble_from_records(fl)
+    assert scaling.paired_difference_errors(fr, fl) == {"nu": None, "eta": None}
 
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
 # When an engine change alters bits on purpose, re-record it (one command, then commit docs/scaling.*):

@@ -205,6 +205,19 @@ def _jackknife(values: np.ndarray) -> float:
 
 def ensemble_from_records(entry: dict) -> dict:
     """Every ensemble number of one cell entry, from its sample records and analysis parameters alone."""
+    return _ensemble(entry)[0]
+
+
+def leave_one_out_exponents(entry: dict) -> dict:
+    """The jackknife's leave-one-out ν and η of one cell entry: ``indices`` (sample indices, ascending) and
+    ``nu``, ``eta`` (arrays, the exponent without the sample of that index; None where the error is not a
+    jackknife), the same fits and weights as ``ensemble_from_records``."""
+    out, loo = _ensemble(entry)
+    return {"indices": out["indices"], **loo}
+
+
+def _ensemble(entry: dict) -> tuple[dict, dict]:
+    """``ensemble_from_records``'s numbers and the leave-one-out ν and η behind its jackknife errors."""
     from . import stress as st
 
     samples = sorted(entry["samples"], key=lambda s: s["index"])
@@ -212,11 +225,12 @@ def ensemble_from_records(entry: dict) -> dict:
     nb = len(a["k_edges"]) - 1
     out = {"n_samples": len(samples), "indices": [s["index"] for s in samples],
            "relaxed_samples": sum(1 for s in samples if s["relaxed"])}
+    loo = {"nu": None, "eta": None}
     for name in ("packing_fraction", "jamming_packing_fraction", "pressure", "z", "z_mechanical", "md_steps",
                  "wall_time_s"):
         out[name] = _mean_err([s[name] for s in samples])
     if not samples:
-        return out
+        return out, loo
     P = np.array([s["pressure"] for s in samples])
     P2 = float(P.mean()) ** 2
     # S_P: per-sample shell means, averaged with equal weight per sample
@@ -238,11 +252,9 @@ def ensemble_from_records(entry: dict) -> dict:
         f = st.fit_exponent(k, Sk, yerr, tuple(a["nu_range"]))
         out["nu"], out["nu_err"], out["nu_error_kind"] = -f.slope, f.slope_err, "fit"
         if len(samples) >= JACKKNIFE_MIN_SAMPLES:
-            loo = []
-            for s in range(len(samples)):
-                m, _ = _shell_mean(np.delete(S, s, axis=0))
-                loo.append(-st.fit_exponent(k, m[keep], yerr, tuple(a["nu_range"])).slope)
-            out["nu_err"], out["nu_error_kind"] = _jackknife(np.array(loo)), "jackknife"
+            loo["nu"] = np.array([-st.fit_exponent(k, _shell_mean(np.delete(S, s, axis=0))[0][keep], yerr,
+                                                   tuple(a["nu_range"])).slope for s in range(len(samples))])
+            out["nu_err"], out["nu_error_kind"] = _jackknife(loo["nu"]), "jackknife"
     except JamstressError as exc:
         out["nu_note"] = str(exc)
     # V_P: within-sample variances plus the sample-to-sample spread of the box pressure
@@ -264,9 +276,11 @@ def ensemble_from_records(entry: dict) -> dict:
         try:
             e = st.fit_eta(var, tuple(a["eta_range"]))
             out["eta"], out["eta_err"], out["eta_error_kind"] = e.value, e.err, e.error_kind
+            if e.leave_one_out:
+                loo["eta"] = np.array(e.leave_one_out)
         except JamstressError as exc:
             out["eta_note"] = str(exc)
-    return out
+    return out, loo
 
 
 # ---------------------------------------------------------------------------- the records file
@@ -895,12 +909,13 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
     diffs = protocol_differences(lad)
     if diffs:
         L += ["", "Frictional − frictionless until jamming (errors combined in quadrature; the paper: "
-              f"Δν ≈ {_signed(PAPER_CONTRAST['nu'])}, Δη ≈ {_signed(PAPER_CONTRAST['eta'])} at N = 16000):", "",
-              "| N | Δν | σ | Δη | σ |", "|---|---|---|---|---|"]
+              f"Δν ≈ {_signed(PAPER_CONTRAST['nu'])}, Δη ≈ {_signed(PAPER_CONTRAST['eta'])} at N = 16000). "
+              "Paired: the jackknife error of the difference over sample pairs (pair i left out of both "
+              "protocols at once). Beyond the noise of two jackknife estimates it departs from the quadrature sum only if the shared start of sample i "
+              "correlates the two protocols' results; σ and the trend use the quadrature sum.", "",
+              "| N | Δν | σ | paired error | Δη | σ | paired error |", "|---|---|---|---|---|---|---|"]
         for d in diffs:
-            L.append(f"| {d['n']} | " + " | ".join(
-                f"{_fmt(v, e, 3)} | {'–' if sig is None else f'{sig:+.1f}'}{'' if d['jackknife'][name] or sig is None else ' (fit)'}"
-                for name, (v, e, sig) in ((nm, d[nm]) for nm in ("nu", "eta"))) + " |")
+            L.append(f"| {d['n']} | " + " | ".join(_difference_cells(d, name) for name in ("nu", "eta")) + " |")
     L += ["", f"(fit): fewer than {JACKKNIFE_MIN_SAMPLES} samples, so the error is the fit's, from the per-bin "
           "spread of one or two samples; it understates the error and is left out of the trend below.",
           "", f"![S_P by N]({figs[0].relative_to(md_path.parent)})", "",
@@ -930,12 +945,15 @@ def _jackknifed(ensemble: dict, name: str) -> bool:
 
 def protocol_differences(lad: dict) -> list[dict]:
     """Per N with both protocols: frictional − frictionless-until-jamming ν and η, their errors (the two
-    protocols' errors combined in quadrature) and σ-levels; ``jackknife``: name -> both errors are jackknife."""
+    protocols' errors combined in quadrature) and σ-levels; ``jackknife``: name -> both errors are jackknife;
+    ``paired``: name -> the jackknife error of the difference over sample pairs (None unless both protocols
+    hold the same sample indices with jackknife errors)."""
     by_n = [dict(rows) for rows in (lad[p] for p in PROTOCOL_NAMES)]
     out = []
     for n in sorted(by_n[0].keys() & by_n[1].keys()):
         row = {"n": n, "jackknife": {name: all(_jackknifed(by[n]["ensemble"], name) for by in by_n)
-                                     for name in ("nu", "eta")}}
+                                     for name in ("nu", "eta")},
+               "paired": paired_difference_errors(by_n[0][n], by_n[1][n])}
         for name in ("nu", "eta"):
             (a, ea), (b, eb) = ((e["ensemble"][name], e["ensemble"][f"{name}_err"]) for e in (by_n[0][n], by_n[1][n]))
             ok = None not in (a, b, ea, eb)
@@ -943,6 +961,17 @@ def protocol_differences(lad: dict) -> list[dict]:
             row[name] = (a - b if ok else None, err, (a - b) / err if ok and err > 0 else None)
         out.append(row)
     return out
+
+
+def paired_difference_errors(entry_a: dict, entry_b: dict) -> dict:
+    """name (ν, η) -> the jackknife error of ``entry_a``'s minus ``entry_b``'s exponent over sample pairs:
+    pair i (sample i of both; both protocols start sample i from the same packing) is left out of both
+    ensembles at once. Any correlation the shared start brings cancels in it, where the quadrature sum
+    assumes none. None unless both entries hold the same indices and have jackknife errors."""
+    a, b = leave_one_out_exponents(entry_a), leave_one_out_exponents(entry_b)
+    same = a["indices"] == b["indices"]
+    return {name: _jackknife(a[name] - b[name]) if same and a[name] is not None and b[name] is not None else None
+            for name in ("nu", "eta")}
 
 
 def published_gaps(data: dict, protocol: str, published: float, n: int = 400) -> list[tuple[str, float]]:
@@ -987,6 +1016,15 @@ def q2_trends(lad: dict) -> list[dict]:
               [(d["n"], *d[name][:2]) for d in diffs if d["jackknife"][name]]) for name in ("nu", "eta")]
     return [{"label": label, "paper_sign": sign, "all": _trend(pts),
              "large": _trend([p for p in pts if p[0] >= Q2_COMPARABLE_N])} for label, sign, pts in rows]
+
+
+def _difference_cells(d: dict, name: str) -> str:
+    """A Δ table's three cells for ``name`` of the ``protocol_differences`` row ``d``: Δ ± error, σ, paired error."""
+    value, err, sig = d[name]
+    fit = "" if d["jackknife"][name] or sig is None else " (fit)"
+    paired = d["paired"][name]
+    return (f"{_fmt(value, err, 3)} | {'–' if sig is None else f'{sig:+.1f}'}{fit} | "
+            f"{'–' if paired is None else f'{paired:.2g}'}")
 
 
 def _fit_mark(ensemble: dict, name: str) -> str:

@@ -32,6 +32,7 @@ class Exponent:
     """An exponent (ν or η) = −slope, with its error and the underlying fit.
 
     error_kind: "fit" (the fit's slope_err) or "jackknife" (over samples, see ``fit_eta``).
+    leave_one_out: with "jackknife", the exponent of each leave-one-out ensemble (sample order); else empty.
     """
 
     name: str
@@ -39,6 +40,7 @@ class Exponent:
     err: float
     fit: FitResult
     error_kind: str = "fit"
+    leave_one_out: tuple = ()
 
 
 def fit_exponent(x, y, yerr=None, x_range=None) -> FitResult:
@@ -108,4 +110,4 @@ def fit_eta(variance, R_range) -> Exponent:
     slopes = np.array([fit_exponent(variance.R, v, err, R_range).slope for v in variance.leave_one_out()])
     s = slopes.size
     jackknife = float(np.sqrt((s - 1) / s * np.sum((slopes - slopes.mean()) ** 2)))
-    return Exponent("eta", -f.slope, jackknife, f, "jackknife")
+    return Exponent("eta", -f.slope, jackknife, f, "jackknife", tuple(float(-s) for s in slopes))
