@@ -651,11 +651,16 @@ def difference_sigma(a, b, n_a: int, n_b: int):
 
 
 def _fmt(value, err, digits=4):
+    """'value ± err' with the error to two significant digits and the value to the same decimal place
+    (``digits`` significant digits where there is no error, or the error is outside 1e-4 … 100)."""
     if value is None:
         return "–"
     if err is None:
         return f"{value:.{digits}g}"
-    return f"{value:.{digits}g} ± {err:.2g}"
+    if not 1e-4 <= err < 100:
+        return f"{value:.{digits}g} ± {err:.2g}"
+    decimals = max(0, 1 - math.floor(math.log10(err)))
+    return f"{value:.{decimals}f} ± {err:.{decimals}f}"
 
 
 def q1_comparison(data: dict, n: int = 400) -> list[dict]:
