@@ -310,6 +310,37 @@ def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_
         scaling.record(runs, records)
 
 
+def test_record_accepts_analysis_bins_that_differ_by_roundoff_and_keeps_the_entry_s_own(tmp_path):
+    """Another numpy rounds the computed bins' last bits differently (it did: 4e-16 in k_edges at N = 6400 on
+    a fresh machine): a new sample is recorded on the entry's own bins; a real difference is refused."""
+    from jamstress.ensemble import sample_paths
+
+    runs, cell = tmp_path / "runs", "n400-r3e-4"
+    manifest, packing = _finished_sample(runs, cell)
+    records = tmp_path / "scaling.json"
+    scaling.record(runs, records)
+    data = scaling.load_records(records)
+    stored = data["entries"]["n400-r3e-4/frictional"]["analysis"]
+    stored["k_edges"] = [np.nextafter(k, np.inf) for k in stored["k_edges"]]
+    stored["radii"][1] *= 1 + 4e-16
+    assert stored != scaling.analysis_parameters(400)
+    scaling.save_records(records, data)
+    manifest.data["samples"]["frictional/000"].update(status="done")
+    packing.save(sample_paths(runs / cell, "frictional", 0)["file"], metadata={"compression": SUMMARY,
+                 "ensemble": {"protocol": "frictional", "index": 0, "seed": 98, "master_seed": 1}})
+    manifest.save()
+    assert scaling.record(runs, records) == ["n400-r3e-4/frictional/000"]
+    entry = scaling.load_records(records)["entries"]["n400-r3e-4/frictional"]
+    assert entry["analysis"] == stored and [s["index"] for s in entry["samples"]] == [0, 1]
+    a, b = (s["sp"] for s in entry["samples"])  # the same packing twice: the same contributions
+    assert a == b
+    data = scaling.load_records(records)
+    data["entries"]["n400-r3e-4/frictional"]["analysis"]["k_edges"][2] *= 1 + 1e-9
+    scaling.save_records(records, data)
+    with pytest.raises(JamstressError, match="analysis"):
+        scaling.record(runs, records)
+
+
 def _record_slowly(runs, records, cell):
     # a slow sample analysis widens the window between reading and writing the records file
     real = scaling.sample_record

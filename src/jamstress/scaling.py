@@ -359,8 +359,10 @@ def record(runs: Path, records, cells=None, out_label: str | None = None) -> lis
                     old, now = entry[field], header[field]
                     if isinstance(old, dict) and field != "analysis":  # a setting added since compares as absent
                         old, now = ({k: d[k] for k in old.keys() & now.keys()} for d in (old, now))
-                    if old != now:
+                    if not _same_up_to_roundoff(old, now):
                         raise fail(f"{records}: {key}.{field}", old, f"differs from this campaign's {now}")
+                # new samples are measured on the entry's own bins and radii (another numpy may round them apart)
+                header = {**header, "analysis": entry["analysis"]}
             have = {s["index"] for s in entry["samples"]}
             done = sorted(manifest.samples(spec.protocol, "done"), key=lambda s: s["index"])
             added = False
@@ -379,6 +381,19 @@ def record(runs: Path, records, cells=None, out_label: str | None = None) -> lis
     if new or not Path(records).exists():
         save_records(records, data)
     return new
+
+
+def _same_up_to_roundoff(a, b, rel: float = 1e-12) -> bool:
+    """Equality of JSON-like values, floats to ``rel`` relative: the analysis bins are computed
+    (logspace, sqrt), and another numpy or libm rounds their last bits differently."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_up_to_roundoff(a[k], b[k], rel) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_up_to_roundoff(x, y, rel) for x, y in zip(a, b))
+    if isinstance(a, float) or isinstance(b, float):
+        return (isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool)
+                and not isinstance(b, bool) and abs(a - b) <= rel * max(abs(a), abs(b)))
+    return a == b
 
 
 def commit_paths(records, others, message: str, retries: int = 10) -> bool:
