@@ -156,13 +156,17 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     (d400, d1600) = scaling.protocol_differences(scaling.ladder(data))
     fr, fl = (data["entries"][scaling.entry_key("n1600-r3e-4", p)]["ensemble"] for p in scaling.PROTOCOL_NAMES)
     assert (d400["n"], d1600["n"]) == (400, 1600)
+    # both protocols hold samples 0-3 with jackknife errors: the error is the paired jackknife
+    paired = scaling.paired_difference_errors(*(data["entries"][scaling.entry_key("n1600-r3e-4", p)]
+                                                for p in scaling.PROTOCOL_NAMES))
     delta, err, sigma = d1600["eta"]
-    assert delta == fr["eta"] - fl["eta"] and err == math.hypot(fr["eta_err"], fl["eta_err"])
+    assert delta == fr["eta"] - fl["eta"] and err == paired["eta"] and d1600["paired"] == {"nu": True, "eta": True}
+    quadrature = d1600["quadrature"]
+    assert quadrature["eta"] == math.hypot(fr["eta_err"], fl["eta_err"]) != err
     nu, nu_err, nu_sigma = d1600["nu"]
-    assert sigma == delta / err and nu == fr["nu"] - fl["nu"]
-    paired = d1600["paired"]
-    assert (f"| 1600 | {scaling._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | {paired['nu']:.2g} | "
-            f"{scaling._fmt(delta, err, 3)} | {sigma:+.1f} | {paired['eta']:.2g} |") in md
+    assert sigma == delta / err and nu == fr["nu"] - fl["nu"] and nu_err == paired["nu"]
+    assert (f"| 1600 | {scaling._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | {quadrature['nu']:.2g} | "
+            f"{scaling._fmt(delta, err, 3)} | {sigma:+.1f} | {quadrature['eta']:.2g} |") in md
     # the trend table: one row per protocol and exponent and per contrast, then the verdict from the contrasts
     trends = scaling.q2_trends(scaling.ladder(data))
     assert [t["label"] for t in trends][-2:] == ["Δν (frictional − frictionless)", "Δη (frictional − frictionless)"]
@@ -196,10 +200,11 @@ def test_an_n_with_fit_errors_only_is_marked_and_left_out_of_the_trend(tmp_path)
 
 
 def test_paired_jackknife_cancels_what_both_protocols_share_and_needs_the_same_samples():
-    """The paired error leaves pair i out of both protocols at once: a frictionless ensemble whose samples
-    are the frictional ones scaled by one constant (identical fluctuations, so every leave-one-out exponent
-    is the same) has a paired error of zero, where the quadrature sum is √2 × the jackknife error. The
-    leave-one-out values are those of the ensemble's own jackknife."""
+    """The Δ error leaves pair i out of both protocols at once: a frictionless ensemble whose samples are
+    the frictional ones scaled by one constant (identical fluctuations, so every leave-one-out exponent is
+    the same) has a paired error of zero, where the quadrature sum is √2 × the jackknife error. The
+    leave-one-out values are those of the ensemble's own jackknife; unmatched samples fall back to the
+    quadrature sum, marked (q)."""
     rng = np.random.default_rng(11)
     fr = _fake_entry("n1600-r3e-4", "frictional", 0.824, rng, samples=5)
     fl = json.loads(json.dumps(fr))
@@ -215,11 +220,15 @@ def test_paired_jackknife_cancels_what_both_protocols_share_and_needs_the_same_s
     lad = {"frictional": [(1600, fr)], "frictionless-until-jamming": [(1600, fl)]}
     (d,) = scaling.protocol_differences(lad)
     for name in ("nu", "eta"):
-        assert d[name][1] == pytest.approx(math.sqrt(2) * fr["ensemble"][f"{name}_err"], rel=1e-9)
-        assert d[name][1] > 0.01 and d["paired"][name] == pytest.approx(0.0, abs=1e-9)
-    fl["samples"] = fl["samples"][1:]  # pairs no longer complete: no paired error
+        assert d["quadrature"][name] == pytest.approx(math.sqrt(2) * fr["ensemble"][f"{name}_err"], rel=1e-9)
+        assert d["quadrature"][name] > 0.01 and d["paired"][name] and d[name][1] == pytest.approx(0.0, abs=1e-9)
+    fl["samples"] = fl["samples"][1:]  # pairs no longer complete: no paired error, the quadrature sum instead
     fl["ensemble"] = scaling.ensemble_from_records(fl)
     assert scaling.paired_difference_errors(fr, fl) == {"nu": None, "eta": None}
+    (d,) = scaling.protocol_differences(lad)
+    assert d["paired"] == {"nu": False, "eta": False}
+    assert d["nu"][1] == d["quadrature"]["nu"] == math.hypot(fr["ensemble"]["nu_err"], fl["ensemble"]["nu_err"])
+    assert scaling._difference_cells(d, "nu").startswith(f"{scaling._fmt(*d['nu'][:2], 3)} (q) | ")
 
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
 # When an engine change alters bits on purpose, re-record it (one command, then commit docs/scaling.*):

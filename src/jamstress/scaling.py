@@ -928,12 +928,14 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
                      f"{_fmt(en['eta'], en['eta_err'], 3)}{_fit_mark(en, 'eta')} |")
     diffs = protocol_differences(lad)
     if diffs:
-        L += ["", "Frictional − frictionless until jamming (errors combined in quadrature; the paper: "
+        L += ["", "Frictional − frictionless until jamming (the paper: "
               f"Δν ≈ {_signed(PAPER_CONTRAST['nu'])}, Δη ≈ {_signed(PAPER_CONTRAST['eta'])} at N = 16000). "
-              "Paired: the jackknife error of the difference over sample pairs (pair i left out of both "
-              "protocols at once). Beyond the noise of two jackknife estimates it departs from the quadrature sum only if the shared start of sample i "
-              "correlates the two protocols' results; σ and the trend use the quadrature sum.", "",
-              "| N | Δν | σ | paired error | Δη | σ | paired error |", "|---|---|---|---|---|---|---|"]
+              "Sample i of both protocols starts from the same packing, so the error of Δ is the jackknife over "
+              "sample pairs (pair i left out of both protocols at once), which holds any correlation the shared "
+              "start brings; the quadrature sum of the two protocols' errors, which assumes none, is beside it. "
+              "Where both have jackknife errors but not the same samples the error is the quadrature sum "
+              "(marked q), as it is with fit errors. The trend below uses the same errors.", "",
+              "| N | Δν | σ | quadrature error | Δη | σ | quadrature error |", "|---|---|---|---|---|---|---|"]
         for d in diffs:
             L.append(f"| {d['n']} | " + " | ".join(_difference_cells(d, name) for name in ("nu", "eta")) + " |")
     L += ["", f"(fit): fewer than {JACKKNIFE_MIN_SAMPLES} samples, so the error is the fit's, from the per-bin "
@@ -964,20 +966,23 @@ def _jackknifed(ensemble: dict, name: str) -> bool:
 
 
 def protocol_differences(lad: dict) -> list[dict]:
-    """Per N with both protocols: frictional − frictionless-until-jamming ν and η, their errors (the two
-    protocols' errors combined in quadrature) and σ-levels; ``jackknife``: name -> both errors are jackknife;
-    ``paired``: name -> the jackknife error of the difference over sample pairs (None unless both protocols
-    hold the same sample indices with jackknife errors)."""
+    """Per N with both protocols: frictional − frictionless-until-jamming ν and η as (Δ, error, σ-level).
+    The error is the paired jackknife (``paired_difference_errors``: sample i of both protocols starts from
+    the same packing) where both protocols hold the same samples with jackknife errors, else the two
+    protocols' errors in quadrature; ``quadrature``: name -> that sum; ``paired``: name -> whether the error
+    is the paired one; ``jackknife``: name -> both protocols' errors are jackknife."""
     by_n = [dict(rows) for rows in (lad[p] for p in PROTOCOL_NAMES)]
     out = []
     for n in sorted(by_n[0].keys() & by_n[1].keys()):
+        paired = paired_difference_errors(by_n[0][n], by_n[1][n])
         row = {"n": n, "jackknife": {name: all(_jackknifed(by[n]["ensemble"], name) for by in by_n)
                                      for name in ("nu", "eta")},
-               "paired": paired_difference_errors(by_n[0][n], by_n[1][n])}
+               "paired": {name: paired[name] is not None for name in paired}, "quadrature": {}}
         for name in ("nu", "eta"):
             (a, ea), (b, eb) = ((e["ensemble"][name], e["ensemble"][f"{name}_err"]) for e in (by_n[0][n], by_n[1][n]))
             ok = None not in (a, b, ea, eb)
-            err = math.hypot(ea, eb) if ok else None
+            row["quadrature"][name] = math.hypot(ea, eb) if ok else None
+            err = paired[name] if paired[name] is not None else row["quadrature"][name]
             row[name] = (a - b if ok else None, err, (a - b) / err if ok and err > 0 else None)
         out.append(row)
     return out
@@ -986,7 +991,7 @@ def protocol_differences(lad: dict) -> list[dict]:
 def paired_difference_errors(entry_a: dict, entry_b: dict) -> dict:
     """name (ν, η) -> the jackknife error of ``entry_a``'s minus ``entry_b``'s exponent over sample pairs:
     pair i (sample i of both; both protocols start sample i from the same packing) is left out of both
-    ensembles at once. Any correlation the shared start brings cancels in it, where the quadrature sum
+    ensembles at once, so it holds whatever correlation the shared start brings, where the quadrature sum
     assumes none. None unless both entries hold the same indices and have jackknife errors."""
     a, b = leave_one_out_exponents(entry_a), leave_one_out_exponents(entry_b)
     same = a["indices"] == b["indices"]
@@ -1039,12 +1044,13 @@ def q2_trends(lad: dict) -> list[dict]:
 
 
 def _difference_cells(d: dict, name: str) -> str:
-    """A Δ table's three cells for ``name`` of the ``protocol_differences`` row ``d``: Δ ± error, σ, paired error."""
+    """A Δ table's three cells for ``name`` of the ``protocol_differences`` row ``d``: Δ ± error, σ, quadrature error."""
     value, err, sig = d[name]
     fit = "" if d["jackknife"][name] or sig is None else " (fit)"
-    paired = d["paired"][name]
-    return (f"{_fmt(value, err, 3)} | {'–' if sig is None else f'{sig:+.1f}'}{fit} | "
-            f"{'–' if paired is None else f'{paired:.2g}'}")
+    quadrature = d["quadrature"][name]
+    unpaired = d["jackknife"][name] and not d["paired"][name]
+    return (f"{_fmt(value, err, 3)}{' (q)' if unpaired else ''} | "
+            f"{'–' if sig is None else f'{sig:+.1f}'}{fit} | {'–' if quadrature is None else f'{quadrature:.2g}'}")
 
 
 def _fit_mark(ensemble: dict, name: str) -> str:
