@@ -198,7 +198,6 @@ def test_an_n_with_fit_errors_only_is_marked_and_left_out_of_the_trend(tmp_path)
     assert "| quantity | slope over N = 1600, 3200 (jackknife errors) |" in md
 
 
-
 def test_paired_jackknife_cancels_what_both_protocols_share_and_needs_the_same_samples():
     """The Δ error leaves pair i out of both protocols at once: a frictionless ensemble whose samples are
     the frictional ones scaled by one constant (identical fluctuations, so every leave-one-out exponent is
@@ -229,6 +228,7 @@ def test_paired_jackknife_cancels_what_both_protocols_share_and_needs_the_same_s
     assert d["paired"] == {"nu": False, "eta": False}
     assert d["nu"][1] == d["quadrature"]["nu"] == math.hypot(fr["ensemble"]["nu_err"], fl["ensemble"]["nu_err"])
     assert scaling._difference_cells(d, "nu").startswith(f"{scaling._fmt(*d['nu'][:2], 3)} (q) | ")
+
 
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
 # When an engine change alters bits on purpose, re-record it (one command, then commit docs/scaling.*):

@@ -252,8 +252,11 @@ def _ensemble(entry: dict) -> tuple[dict, dict]:
         f = st.fit_exponent(k, Sk, yerr, tuple(a["nu_range"]))
         out["nu"], out["nu_err"], out["nu_error_kind"] = -f.slope, f.slope_err, "fit"
         if len(samples) >= JACKKNIFE_MIN_SAMPLES:
-            loo["nu"] = np.array([-st.fit_exponent(k, _shell_mean(np.delete(S, s, axis=0))[0][keep], yerr,
-                                                   tuple(a["nu_range"])).slope for s in range(len(samples))])
+            slopes = []
+            for s in range(len(samples)):
+                m, _ = _shell_mean(np.delete(S, s, axis=0))
+                slopes.append(st.fit_exponent(k, m[keep], yerr, tuple(a["nu_range"])).slope)
+            loo["nu"] = -np.array(slopes)
             out["nu_err"], out["nu_error_kind"] = _jackknife(loo["nu"]), "jackknife"
     except JamstressError as exc:
         out["nu_note"] = str(exc)
@@ -390,9 +393,9 @@ def _same_up_to_roundoff(a, b, rel: float = 1e-12) -> bool:
         return a.keys() == b.keys() and all(_same_up_to_roundoff(a[k], b[k], rel) for k in a)
     if isinstance(a, list) and isinstance(b, list):
         return len(a) == len(b) and all(_same_up_to_roundoff(x, y, rel) for x, y in zip(a, b))
-    if isinstance(a, float) or isinstance(b, float):
-        return (isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool)
-                and not isinstance(b, bool) and abs(a - b) <= rel * max(abs(a), abs(b)))
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (a, b))
+    if numbers and (isinstance(a, float) or isinstance(b, float)):
+        return math.isclose(a, b, rel_tol=rel, abs_tol=0.0)
     return a == b
 
 
