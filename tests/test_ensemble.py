@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 import jamstress as js
-from jamstress.ensemble import Manifest, ensemble_spec, run_ensembles, run_sample, sample_paths, sample_seed
+from jamstress.ensemble import (Manifest, _progress_state, ensemble_spec, run_ensembles, run_sample, sample_paths,
+                                sample_seed)
 from jamstress.errors import JamstressError
 from jamstress.protocols import Compressor
 
@@ -169,9 +170,22 @@ def test_cli_ensemble_killed_with_sigkill_resumes_without_losing_or_redoing_samp
         assert same_packing(path, sample_paths(reference, "frictional", index)["file"])
 
 
-def test_skipped_samples_are_not_run(tmp_path):
-    manifest = run_ensembles([tiny_spec("frictional", samples=3)], tmp_path, workers=1,
+def test_skipped_samples_are_not_run_nor_counted_in_the_progress(tmp_path):
+    states = []
+    manifest = run_ensembles([tiny_spec("frictional", samples=3)], tmp_path, workers=1, progress=states.append,
                              skip=frozenset({("frictional", 0), ("frictional", 2)}))
     status = {s["index"]: s["status"] for s in manifest.samples("frictional")}
     assert status[1] == "done" and status[0] != "done" and status[2] != "done"
     assert sorted(p.name for p in (tmp_path / "frictional").glob("sample_*.h5")) == ["sample_001.h5"]
+    assert {s["total"] for s in states} == {1} and states[-1]["done"] == 1
+
+
+def test_progress_eta_uses_the_typical_wall_time_until_a_sample_of_its_own_finishes(tmp_path):
+    manifest = Manifest(tmp_path)
+    manifest.add(tiny_spec("frictional", samples=3))
+    scope = manifest.samples("frictional")
+    running, queued = scope[:2], scope[2:]
+    assert _progress_state(manifest, tmp_path, scope, running, queued, [], workers=2)["eta_s"] is None
+    state = _progress_state(manifest, tmp_path, scope, running, queued, [100.0], workers=2)
+    assert state["eta_s"] == pytest.approx((100.0 + 2 * 100.0) / 2)  # one queued, two running at 0 s elapsed
+    assert (state["done"], state["total"], state["queued"]) == (0, 3, 1)

@@ -326,18 +326,21 @@ class _DaskPool:
 
 def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = None, scheduler: str | None = None,
                   retries: int = 2, progress: Callable[[dict], None] | None = None, backend: str = "numba",
-                  first: int = 0, skip: frozenset = frozenset()) -> Manifest:
+                  first: int = 0, skip: frozenset = frozenset(), typical_wall_s: float | None = None) -> Manifest:
     """Run (or resume) the ensembles ``specs`` into ``outdir``; returns the manifest.
 
     workers   : parallel samples (default: the machine's cores)
     scheduler : None (local process pool), "local" (Dask LocalCluster) or a Dask scheduler address
     retries   : attempts after a failure before a sample is marked "failed" (this run)
-    progress  : called about once a second with {"done", "total", "failed", "running": [...], "eta_s"}
+    progress  : called about once a second with {"done", "total", "failed", "running": [...], "eta_s"}; "done"
+                and "total" count the samples this call covers (``first`` on, not in ``skip``)
     backend   : a name of ``jamstress.backends``: with the capability "batching" ("cuda") all pending samples
                 run as one batch in this process; otherwise ("numba") in the workers, each sample
                 checkpointed (the backend needs "checkpoints")
     first     : run only samples with index >= first (with ``spec.samples`` as the end: one range of samples)
     skip      : (protocol, index) pairs not to run (their results exist elsewhere, e.g. the scaling records)
+    typical_wall_s : a sample's expected wall time (s), for the ETA until a sample of ``outdir`` has finished
+                (e.g. from the records of earlier machines); afterwards the ETA uses this directory's own times
     Raises JamstressError (one line) at the end if any sample failed.
     """
     b = backends.get(backend)
@@ -358,11 +361,11 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
         manifest.add(spec)
     manifest.save()
     by_protocol = {s.protocol: s for s in specs}
-    todo = [s for s in manifest.data["samples"].values()
-            if s["protocol"] in by_protocol and first <= s["index"] < by_protocol[s["protocol"]].samples
-            and s["status"] != "done" and (s["protocol"], s["index"]) not in skip]
+    scope = [s for s in manifest.data["samples"].values()
+             if s["protocol"] in by_protocol and first <= s["index"] < by_protocol[s["protocol"]].samples
+             and (s["protocol"], s["index"]) not in skip]
+    todo = [s for s in scope if s["status"] != "done"]
     todo.sort(key=lambda s: (s["index"], s["protocol"]))  # interleave protocols: partial results stay comparable
-    total = sum(s.samples for s in specs)
     if not todo:
         return manifest
     if b.supports("batching"):
@@ -372,6 +375,7 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     running: dict = {}  # future -> sample entry
     queue = list(todo)
     durations = [s["summary"]["wall_time_s"] for s in manifest.samples(status="done") if "summary" in s]
+    prior = [] if typical_wall_s is None else [float(typical_wall_s)]
     warned: set = set()
     try:
         while queue or running:
@@ -406,7 +410,8 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
                         queue.insert(0, lost)
                     manifest.save()
             if progress is not None:
-                progress(_progress_state(manifest, outdir, total, running.values(), queue, durations, workers))
+                progress(_progress_state(manifest, outdir, scope, running.values(), queue, durations or prior,
+                                         workers))
     finally:
         pool.close()
         for entry in manifest.data["samples"].values():
@@ -430,7 +435,9 @@ def _pass_on_warnings(summary: dict, key: str, warned: set) -> None:
             warnings.warn(f"sample {key}: {message}", RuntimeWarning, stacklevel=3)
 
 
-def _progress_state(manifest, outdir, total, running, queue, durations, workers) -> dict:
+def _progress_state(manifest, outdir, scope, running, queue, durations, workers) -> dict:
+    """The ``progress`` dict: ``scope`` (the manifest entries this run covers) gives "done" and "total";
+    the ETA spreads the mean of ``durations`` over what is queued and what still runs."""
     live = []
     for entry in running:
         path = sample_paths(outdir, entry["protocol"], entry["index"])["progress"]
@@ -439,12 +446,12 @@ def _progress_state(manifest, outdir, total, running, queue, durations, workers)
         except (OSError, json.JSONDecodeError):
             row = {}
         live.append({"key": sample_key(entry["protocol"], entry["index"]), **row})
-    done = len(manifest.samples(status="done"))
+    done = sum(entry["status"] == "done" for entry in scope)
     eta = None
     if durations:
         mean = float(np.mean(durations))
         elapsed = [r.get("elapsed", 0.0) for r in live]
         remaining = len(queue) * mean + sum(max(0.0, mean - e) for e in elapsed)
         eta = remaining / max(1, workers)
-    return {"done": done, "total": total, "failed": len(manifest.samples(status="failed")), "running": live,
+    return {"done": done, "total": len(scope), "failed": len(manifest.samples(status="failed")), "running": live,
             "queued": len(queue), "eta_s": eta}

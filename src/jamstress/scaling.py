@@ -517,18 +517,31 @@ def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | 
         if log:
             log(f"{c}: samples {first}..{end - 1} of {', '.join(s.protocol for s in specs)}"
                 + (f" ({len(skip)} already recorded, not rerun)" if skip else ""))
-        run_ensembles(specs, out / "runs" / c, workers=workers, progress=on_progress, first=first, skip=skip)
+        run_ensembles(specs, out / "runs" / c, workers=workers, progress=on_progress, first=first, skip=skip,
+                      typical_wall_s=recorded_wall_time(records, c) if records is not None else None)
         if records is not None:
             _record_logged(out, records, c, commit, log)
 
 
-def recorded_samples(records, cell: str) -> frozenset:
-    """The (protocol, index) pairs of ``cell`` that the records file ``records`` holds (none if it does not exist)."""
+def _cell_records(records, cell: str) -> list[tuple[str, dict]]:
+    """(protocol, sample record) of every sample of ``cell`` in the records file ``records`` (none if it does not exist)."""
     if not Path(records).exists():
-        return frozenset()
+        return []
     entries = load_records(records)["entries"]
-    return frozenset((protocol, s["index"]) for protocol in PROTOCOL_NAMES
-                     for s in entries.get(entry_key(cell, protocol), {}).get("samples", []))
+    return [(protocol, s) for protocol in PROTOCOL_NAMES
+            for s in entries.get(entry_key(cell, protocol), {}).get("samples", [])]
+
+
+def recorded_samples(records, cell: str) -> frozenset:
+    """The (protocol, index) pairs of ``cell`` that the records file ``records`` holds."""
+    return frozenset((protocol, s["index"]) for protocol, s in _cell_records(records, cell))
+
+
+def recorded_wall_time(records, cell: str) -> float | None:
+    """The median wall time (s) of the samples of ``cell`` in ``records`` (both protocols; None if it holds
+    none): the campaign's ETA before a sample of this machine has finished."""
+    times = [s["wall_time_s"] for _, s in _cell_records(records, cell)]
+    return float(np.median(times)) if times else None
 
 
 def _record_logged(out: Path, records, cell: str, commit: bool, log) -> None:
