@@ -168,6 +168,23 @@ def test_capped_relaxations_end_in_a_relaxed_state_on_target(relaxed_jamming):
     assert pk.metadata["compression"]["jamming"]["cycle"] == log["cycle"][first]
 
 
+def test_progress_reports_every_log_row_including_the_final_relaxation_and_settling():
+    """Settling at large N takes minutes per relaxation: each one reaches ``progress`` as a cycle does."""
+    rows = []
+    settings = js.CompressSettings(protocol="frictionless-until-jamming", max_relax_steps=300,
+                                   final_relax_steps=2_000_000, force_tol=1e-6, **FAST)
+    res = js.Compressor(_start(n=32, seed=4), js.HertzMindlin(), settings, progress=rows.append).run()
+    log, settle = res.log, [r for r in rows if r["phase"] == "settle"]
+    restored = 1 if len(rows) < len(log["pressure"]) else 0  # a failed settle records the overshoot again, unreported
+    assert len(rows) == len(log["pressure"]) - restored
+    assert [r["pressure"] for r in rows] == list(log["pressure"][:len(rows)])
+    assert [r["md_steps"] for r in rows] == list(log["md_steps"][:len(rows)])
+    assert len(settle) >= 2 and max(r["md_steps"] for r in settle) > 301  # the final relaxation, past the cap
+    assert settle[-1]["settle_iterations"] == res.summary["settle_iterations"]
+    assert [r["elapsed"] for r in rows] == sorted(r["elapsed"] for r in rows) and rows[-1]["elapsed"] <= \
+        res.summary["wall_time_s"]
+
+
 @pytest.mark.parametrize("protocol", ["frictional", "frictionless-until-jamming", "agitated"])
 def test_sparse_stepping_leaves_every_protocol_bitwise_unchanged(monkeypatch, protocol):
     """The serial engine's active-set stepping (exact by construction) against the plain loop,

@@ -302,6 +302,15 @@ class Compressor:
     def _final_cap(self) -> int:
         return self.settings.final_relax_steps or self.settings.max_relax_steps
 
+    def _report(self, row: dict) -> None:
+        """Pass a log row to ``progress``: after every cycle, and while settling after every relaxation of
+        the final state (at large N each can take minutes)."""
+        if self.progress is not None:
+            s = self.settings
+            self.progress({**row, "target_pressure": s.target_pressure, "strain_step": s.strain_step,
+                           "elapsed": self.elapsed + time.perf_counter() - self._t_start, "phase": self.phase,
+                           "settle_iterations": self.settle_iterations})
+
     def _on_target(self, row: dict) -> bool:
         return on_target(self.settings, row["pressure"])
 
@@ -334,6 +343,7 @@ class Compressor:
             steps, converged = self._relax(self._final_cap)
             self.settle_iterations += 1
             row = self._record(1 + steps, converged)
+            self._report(row)
             if self._on_target(row):
                 break
             if row["pressure"] > s.target_pressure:
@@ -346,8 +356,7 @@ class Compressor:
         """Cycle until the target pressure (then settle). With ``stop_after_cycles``, stop after that many
         cycles of this call, write the checkpoint (if one is set) and return None; ``run`` again continues."""
         s = self.settings
-        t_start = time.perf_counter()
-        t_saved = t_start
+        self._t_start = time.perf_counter()  # wall time since then is not yet in self.elapsed
         done_here = 0
         while self.phase != "done":
             while self.phase == "compress":
@@ -358,16 +367,14 @@ class Compressor:
                 done_here += 1
                 if row["pressure"] >= s.target_pressure:
                     self.phase = "settle"
+                self._report(row)
                 now = time.perf_counter()
-                if self.progress is not None:
-                    self.progress({**row, "target_pressure": s.target_pressure, "elapsed": self.elapsed + now - t_start,
-                                   "strain_step": s.strain_step, "phase": self.phase})
-                if self.checkpoint is not None and now - t_saved >= self.checkpoint_interval:
-                    self.elapsed += now - t_start
-                    t_start = t_saved = now
+                if self.checkpoint is not None and now - self._t_start >= self.checkpoint_interval:
+                    self.elapsed += now - self._t_start
+                    self._t_start = now
                     self.save_checkpoint()
                 if stop_after_cycles is not None and done_here >= stop_after_cycles and self.phase == "compress":
-                    self.elapsed += time.perf_counter() - t_start
+                    self.elapsed += time.perf_counter() - self._t_start
                     if self.checkpoint is not None:
                         self.save_checkpoint()
                     return None
@@ -377,6 +384,7 @@ class Compressor:
                     steps, converged = self._relax(self._final_cap)
                     last = self._record(steps, converged)
                     self._check_jamming(last)  # the first relaxed state may be this one
+                    self._report(last)
                 if last["pressure"] < (1 - s.pressure_tolerance) * s.target_pressure:
                     self.phase = "compress"  # the relaxed state fell short: compress on
                     continue
@@ -387,7 +395,7 @@ class Compressor:
                         self.sim.write_engine_state(overshoot)
                         self._record(0, last["converged"])
                 self.phase = "done"
-        self.elapsed += time.perf_counter() - t_start
+        self.elapsed += time.perf_counter() - self._t_start
         if self.checkpoint is not None:
             self.save_checkpoint()
         result = self._result()
