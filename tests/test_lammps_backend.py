@@ -74,10 +74,14 @@ def test_first_20_cycles_give_the_numba_positions(tmp_path):
 
 
 def test_a_small_protocol_ends_relaxed_on_target(tmp_path):
+    rows = []
     res = js.compress(js.Packing.random(n=32, packing_fraction=0.6, seed=2), MODEL, "frictional",
-                      backend="lammps", **SMALL)
+                      backend="lammps", progress=rows.append, **SMALL)
     s = res.summary
     assert s["ranks"] == 1 and s["relaxed"] and abs(s["pressure"] - 72.0) <= 0.01 * 72.0
+    # every log row reaches progress, the settling relaxations too (as protocols.Compressor)
+    assert [r["pressure"] for r in rows] == list(res.log["pressure"])
+    assert rows[-1]["phase"] == "settle" and rows[-1]["settle_iterations"] == s["settle_iterations"]
     path = res.save(tmp_path / "p.h5")
     pressure = _assert_relaxed_by_the_naive_reference(res, path)
     assert abs(pressure - s["pressure"]) <= 1e-6 * s["pressure"]  # from LAMMPS' last step vs after its setup

@@ -359,6 +359,14 @@ class LammpsCompressor:
         s = self.settings
         return abs(row["pressure"] - s.target_pressure) <= s.pressure_tolerance * s.target_pressure
 
+    def _report(self, row: dict) -> None:
+        """protocols.Compressor._report: a log row to ``progress`` (rank 0), after cycles and settling relaxations."""
+        if self.progress is not None and self.rank == 0:
+            s = self.settings
+            self.progress({**row, "target_pressure": s.target_pressure, "strain_step": s.strain_step,
+                           "elapsed": self.elapsed + time.perf_counter() - self._t_saved, "phase": self.phase,
+                           "settle_iterations": self.settle_iterations})
+
     def _settle(self, row: dict) -> dict:
         """protocols.Compressor._settle: secant/bisection on the strain of the last step (20 tries at most)."""
         s = self.settings
@@ -377,6 +385,7 @@ class LammpsCompressor:
             steps, converged = self._relax(self._final_cap)
             self.settle_iterations += 1
             row = self._record(1 + steps, converged)
+            self._report(row)
             if self._on_target(row):
                 break
             if row["pressure"] > s.target_pressure:
@@ -398,9 +407,7 @@ class LammpsCompressor:
                 done_here += 1
                 if row["pressure"] >= s.target_pressure:
                     self.phase = "settle"
-                if self.progress is not None and self.rank == 0:
-                    self.progress({**row, "target_pressure": s.target_pressure, "strain_step": s.strain_step,
-                                   "elapsed": self.elapsed + time.perf_counter() - self._t_saved, "phase": self.phase})
+                self._report(row)
                 stop = stop_after_cycles is not None and done_here >= stop_after_cycles and self.phase == "compress"
                 if self.checkpoint is not None and (self._due or stop):
                     self.save_checkpoint(self._write_restart("checkpoint.restart"))
@@ -412,6 +419,7 @@ class LammpsCompressor:
                     steps, converged = self._relax(self._final_cap)
                     last = self._record(steps, converged)
                     self._check_jamming(last)
+                    self._report(last)
                 if last["pressure"] < (1 - s.pressure_tolerance) * s.target_pressure:
                     self.phase = "compress"
                     continue
