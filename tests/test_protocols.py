@@ -175,14 +175,15 @@ def test_progress_reports_every_log_row_including_the_final_relaxation_and_settl
                                    final_relax_steps=2_000_000, force_tol=1e-6, **FAST)
     res = js.Compressor(_start(n=32, seed=4), js.HertzMindlin(), settings, progress=rows.append).run()
     log, settle = res.log, [r for r in rows if r["phase"] == "settle"]
-    restored = 1 if len(rows) < len(log["pressure"]) else 0  # a failed settle records the overshoot again, unreported
+    summary = res.summary  # a failed settle records the kept overshoot once more, unreported
+    restored = int(summary["settle_iterations"] > 0 and not summary["on_target"])
     assert len(rows) == len(log["pressure"]) - restored
     assert [r["pressure"] for r in rows] == list(log["pressure"][:len(rows)])
     assert [r["md_steps"] for r in rows] == list(log["md_steps"][:len(rows)])
     assert len(settle) >= 2 and max(r["md_steps"] for r in settle) > 301  # the final relaxation, past the cap
-    assert settle[-1]["settle_iterations"] == res.summary["settle_iterations"]
+    assert settle[-1]["settle_iterations"] == summary["settle_iterations"]
     assert [r["elapsed"] for r in rows] == sorted(r["elapsed"] for r in rows) and rows[-1]["elapsed"] <= \
-        res.summary["wall_time_s"]
+        summary["wall_time_s"]
 
 
 @pytest.mark.parametrize("protocol", ["frictional", "frictionless-until-jamming", "agitated"])

@@ -183,6 +183,14 @@ def read_compression_log(path) -> dict:
         return {name: f["compression_log"][name][()] for name in LOG_FIELDS if name in f["compression_log"]}
 
 
+def progress_row(compressor, row: dict, elapsed: float) -> dict:
+    """What ``progress`` gets for one log ``row`` of a compressor (this module's, or the LAMMPS backend's):
+    the row with the target, the strain step, the wall time ``elapsed`` (s), the phase and the settling tries."""
+    s = compressor.settings
+    return {**row, "target_pressure": s.target_pressure, "strain_step": s.strain_step, "elapsed": elapsed,
+            "phase": compressor.phase, "settle_iterations": compressor.settle_iterations}
+
+
 class Compressor:
     """Runs one protocol cycle by cycle, with checkpoints; ``compress`` is the one-call form."""
 
@@ -306,10 +314,7 @@ class Compressor:
         """Pass a log row to ``progress``: after every cycle, and while settling after every relaxation of
         the final state (at large N each can take minutes)."""
         if self.progress is not None:
-            s = self.settings
-            self.progress({**row, "target_pressure": s.target_pressure, "strain_step": s.strain_step,
-                           "elapsed": self.elapsed + time.perf_counter() - self._t_start, "phase": self.phase,
-                           "settle_iterations": self.settle_iterations})
+            self.progress(progress_row(self, row, self.elapsed + time.perf_counter() - self._t_start))
 
     def _on_target(self, row: dict) -> bool:
         return on_target(self.settings, row["pressure"])

@@ -45,7 +45,7 @@ from ..errors import JamstressError, fail
 from ..h5 import atomic_h5, open_jamstress
 from ..model import HertzMindlin
 from ..packing import Contacts, Packing
-from ..protocols import LOG_FIELDS, CompressionResult, CompressSettings, _write_log
+from ..protocols import LOG_FIELDS, CompressionResult, CompressSettings, _write_log, progress_row
 from ..simulation import Simulation
 from .library import open_lammps
 
@@ -362,10 +362,7 @@ class LammpsCompressor:
     def _report(self, row: dict) -> None:
         """protocols.Compressor._report: a log row to ``progress`` (rank 0), after cycles and settling relaxations."""
         if self.progress is not None and self.rank == 0:
-            s = self.settings
-            self.progress({**row, "target_pressure": s.target_pressure, "strain_step": s.strain_step,
-                           "elapsed": self.elapsed + time.perf_counter() - self._t_saved, "phase": self.phase,
-                           "settle_iterations": self.settle_iterations})
+            self.progress(progress_row(self, row, self.elapsed + time.perf_counter() - self._t_saved))
 
     def _settle(self, row: dict) -> dict:
         """protocols.Compressor._settle: secant/bisection on the strain of the last step (20 tries at most)."""
