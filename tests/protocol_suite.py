@@ -62,9 +62,34 @@ def stop_and_resume(backend: str) -> dict:
     return out
 
 
+# finite-rate compression: cycles capped at CAPPED["max_relax_steps"], the final state and the settling tries
+# at CAPPED["final_relax_steps"]. Two runs (found by a scan of starts and caps):
+# - "backbone": frictional, jamming_requires_relaxed off: it jams on a capped cycle (P 4.6, 6 of 16 rattlers);
+# - "relaxed": frictionless until jamming, jamming only on relaxed states: it jams on the final relaxation of
+#   an overshoot (friction switched on there), which falls below the band, and compression goes on.
+# In both, several final relaxations fall below the band before the last one settles onto it.
+CAPPED = dict(strain_step=0.004, force_tol=1e-2, final_relax_steps=300, target_pressure=1.0, pressure_tolerance=0.05)
+CAPPED_RUNS = {"backbone": (3, 1.02, dict(CAPPED, protocol="frictional", max_relax_steps=30,
+                                          jamming_requires_relaxed=False)),
+               "relaxed": (4, 1.0, dict(CAPPED, protocol="frictionless-until-jamming", max_relax_steps=10))}
+
+
+def capped_relaxations(backend: str) -> dict:
+    """The two CAPPED_RUNS, each from its seed's ``jammed_start`` expanded by its factor."""
+    out = {}
+    for name, (seed, expand, settings) in CAPPED_RUNS.items():
+        base = jammed_start(seed)
+        start = js.Packing(box=tuple(expand * b for b in base.box), positions=expand * base.positions,
+                           radii=base.radii)
+        result = js.compress(start, js.HertzMindlin(), backend=backend, **settings)
+        out.update({f"{name}_{k}": v for k, v in _result_arrays(result).items()})
+    return out
+
+
 # name: (scenario, capabilities it needs)
 SCENARIOS = {"first_cycle_overshoot": (first_cycle_overshoot, frozenset()),
-             "stop_and_resume": (stop_and_resume, frozenset({"checkpoints"}))}
+             "stop_and_resume": (stop_and_resume, frozenset({"checkpoints"})),
+             "capped_relaxations": (capped_relaxations, frozenset({"capped_final_relax", "unrelaxed_jamming"}))}
 
 
 def scenarios_for(backend: str) -> dict:

@@ -19,9 +19,6 @@ def _start():
 @pytest.mark.parametrize("call, field", [
     (lambda p: js.compress(p, js.HertzMindlin(), backend="cuda", checkpoint="x.h5"), "checkpoint"),
     (lambda p: js.compress(p, js.HertzMindlin(), backend="cuda", viscous_damping=1.0), "viscous_damping"),
-    (lambda p: js.compress(p, js.HertzMindlin(), backend="cuda", final_relax_steps=10), "final_relax_steps"),
-    (lambda p: js.compress(p, js.HertzMindlin(), backend="cuda", jamming_requires_relaxed=False),
-     "jamming_requires_relaxed"),
     (lambda p: js.Simulation(p, js.HertzMindlin(), dt=1e-4, backend="cuda", viscous_damping=2.0), "viscous_damping"),
 ])
 def test_every_refusal_comes_from_the_capability_table_in_one_line(call, field):

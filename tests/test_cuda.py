@@ -21,6 +21,7 @@ import pytest
 import cuda_scenarios as scenarios
 import jamstress as js
 import naive
+import protocol_suite as suite
 from jamstress.protocols import settings_from
 from conftest import simulator_environment
 
@@ -255,6 +256,20 @@ class TestRealGPU:
         for k, settings in enumerate(settings_from(**d) for d in scenarios.PROTOCOL_SETTINGS):
             assert first[f"s{k}_log_jammed"][-1]
             assert first[f"s{k}_log_pressure"][-1] >= (1 - settings.pressure_tolerance) * settings.target_pressure
+
+    def test_finite_rate_protocol_runs_to_the_end(self):
+        """The capped-relaxation suite scenario (final relaxations, jamming on a backbone) on the hardware: twice
+        the same bits; both runs jammed, at or above the target band."""
+        from numba import cuda
+
+        if not cuda.is_available():
+            pytest.skip("no CUDA device")
+        first, second = suite.capped_relaxations("cuda"), suite.capped_relaxations("cuda")
+        for name in first:
+            assert np.array_equal(first[name], second[name]), name
+        for name, (_, _, s) in suite.CAPPED_RUNS.items():
+            assert first[f"{name}_log_jammed"][-1]
+            assert first[f"{name}_pressure"] >= (1 - s["pressure_tolerance"]) * s["target_pressure"]
 
 
 def test_gpu_verify_smoke(tmp_path):

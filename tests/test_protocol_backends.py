@@ -3,7 +3,7 @@
 numba runs here; cuda on numba's CUDA simulator (the subprocess of tests/cuda_scenarios.py, see
 conftest.py); a backend registered later (LAMMPS) runs here when its module imports. Every
 backend must give the numba backend's results (the cuda log's pressure and kinetic energy are
-tree sums on the device: last-bit differences allowed there).
+tree sums on the device: last-bit differences allowed there and in the summary's pressure, the last row's).
 """
 
 import functools
@@ -67,6 +67,37 @@ def test_stopped_and_resumed_equals_one_run(backend, simulated):
         assert np.array_equal(r[f"whole_{name}"], r[f"resumed_{name}"]), name
 
 
+def test_capped_cycles_relax_the_final_state_and_jam_as_configured(backend, simulated):
+    """Finite-rate compression (protocols.Compressor.run): an unconverged overshoot relaxes on with the final
+    cap, in a row of its own (same cycle, no strain step); one that falls below the band compresses on;
+    the settling tries use the final cap; jamming is read on capped states only with a rigid backbone."""
+    r = _results("capped_relaxations", backend, simulated)
+    for name, (_, _, s) in suite.CAPPED_RUNS.items():
+        cycle, steps = r[f"{name}_log_cycle"], r[f"{name}_log_md_steps"]
+        pressure, converged = r[f"{name}_log_pressure"], r[f"{name}_log_converged"].astype(bool)
+        rattlers, jammed = r[f"{name}_log_rattler_fraction"], r[f"{name}_log_jammed"].astype(bool)
+        tries = int(r[f"{name}_settle_iterations"])
+        compressing = len(cycle) - tries  # the rows before settling: cycles and final relaxations
+        final = np.zeros(len(cycle), bool)
+        final[1:compressing] = cycle[1:compressing] == cycle[:compressing - 1]
+        cycles = ~final & (np.arange(len(cycle)) < compressing)
+        assert np.all(steps[cycles] <= s["max_relax_steps"] + 1) and np.all(steps[final] <= s["final_relax_steps"])
+        assert np.all(pressure[np.nonzero(final)[0] - 1] >= s["target_pressure"])  # each follows an overshoot
+        assert not np.any(converged[np.nonzero(final)[0] - 1])  # ... that did not converge in its cap
+        fell_short = final[:compressing - 1] & cycles[1:compressing]
+        assert fell_short.sum() >= 2 and np.all(pressure[:compressing - 1][fell_short] < 0.95 * s["target_pressure"])
+        assert 1 <= tries < 20 and bool(r[f"{name}_on_target"]) and np.all(steps[compressing:] <= s["final_relax_steps"] + 1)
+        assert steps[compressing:].max() == s["final_relax_steps"] + 1  # a try that used the whole final cap
+        first = int(np.argmax(jammed))
+        assert jammed[first] and np.all(jammed[first:]) and pressure[first] > 1e-4
+        if name == "backbone":  # jammed on a capped cycle with a backbone; no earlier state qualified
+            assert cycles[first] and not converged[first] and rattlers[first] < 0.5
+            assert not np.any((pressure[:first] > 1e-4) & (converged[:first] | (rattlers[:first] < 0.5)))
+        else:  # jammed on a final relaxation, the first relaxed state above the jamming pressure
+            assert final[first] and converged[first]
+            assert not np.any((pressure[:first] > 1e-4) & converged[:first])
+
+
 @pytest.mark.parametrize("name", sorted(suite.SCENARIOS))
 def test_every_backend_gives_the_numba_results(backend, name, simulated):
     if backend == "numba":
@@ -74,7 +105,7 @@ def test_every_backend_gives_the_numba_results(backend, name, simulated):
     got, want = _results(name, backend, simulated), _in_process(name, "numba")
     assert want and set(want) <= set(got)
     for key in want:
-        if backend == "cuda" and key.endswith(("log_pressure", "log_kinetic_energy")):
+        if backend == "cuda" and key.endswith(("pressure", "log_kinetic_energy")):  # the log's, and the summary's
             np.testing.assert_allclose(got[key], want[key], rtol=1e-13, atol=1e-16)
         else:
             assert np.array_equal(got[key], want[key]), key

@@ -109,7 +109,8 @@ def load(name: str):
 
 register(Backend("numba", None, frozenset({"checkpoints", "viscous_damping", "capped_final_relax", "unrelaxed_jamming"}),
                  summary="CPU kernels (numba), threaded or serial, bitwise reproducible"))
-register(Backend("cuda", "jamstress.cuda.batch", frozenset({"device_protocol", "batching"}),
+register(Backend("cuda", "jamstress.cuda.batch", frozenset({"capped_final_relax", "unrelaxed_jamming",
+                                                          "device_protocol", "batching"}),
                  summary="GPU engine (numba-cuda, FP64): B systems per launch, protocol decisions on the device"))
 register(Backend("lammps", "jamstress.lammps_backend",
                  frozenset({"capped_final_relax", "unrelaxed_jamming", "device_protocol", "mpi_ranks"}),

@@ -354,12 +354,13 @@ class DeviceBatch:
         def setup(b, sys_int, sys_real):
             s, model = settings[b], models[b]
             sys_int[b, K.I_PHASE] = K.PH_CYCLE_STEP
-            sys_int[b, K.I_TARGET] = s.max_relax_steps
+            sys_int[b, [K.I_RELAX_CAP, K.I_FINAL_CAP]] = s.max_relax_steps, s.final_relax_steps or s.max_relax_steps
+            sys_int[b, K.I_JAM_NEEDS_RELAXED] = int(s.jamming_requires_relaxed)
             sys_int[b, K.I_MAX_CYCLES] = s.max_cycles
             sys_int[b, K.I_SETTLE_ENABLED] = int(s.settle)
             sys_int[b, K.I_PROTOCOL] = PROTOCOL_CODE[s.protocol]
             sys_real[b, [K.R_FORCE_TOL, K.R_TARGET_P, K.R_STRAIN_STEP, K.R_JAM_P, K.R_P_TOL, K.R_MU_TARGET,
-                         K.R_FACTOR, K.R_PREV_P]] = (s.force_tol, s.target_pressure, s.strain_step, s.jamming_pressure,
+                         K.R_FACTOR, K.R_BELOW_P]] = (s.force_tol, s.target_pressure, s.strain_step, s.jamming_pressure,
                                                      s.pressure_tolerance, model.mu, 1.0 - s.strain_step,
                                                      0.0)  # the start counts as unstressed (protocols.Compressor._settle)
             sys_int[b, K.I_KICK_EVERY] = s.agitation_every

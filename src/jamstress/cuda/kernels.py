@@ -20,8 +20,8 @@ carried over by merging old and new sorted rows); pair forces; second half kick 
 per-system control (step count, convergence, the protocol's strain step); after a relaxation the
 contact statistics (virial, contacts, sliding contacts, rattlers by iterative removal, kinetic
 energy, max |F|, max |τ|: block-tree reductions of fixed shape, independent of the grid size) and
-the protocol decision (jamming, friction switch, agitation kicks, target pressure, settle; a
-snapshot of the overshoot, restored when settling fails). The host launches chunks of steps,
+the protocol decision (jamming, friction switch, agitation kicks, target pressure, the final
+relaxation with its own cap, settle; a snapshot of the overshoot, restored when settling fails). The host launches chunks of steps,
 reads the small ``status`` array, and draws the agitation kicks (numpy's generator, the CPU
 engine's numbers) a ring of ``kick_noise.shape[1]`` kicks ahead.
 """
@@ -52,6 +52,7 @@ PH_DONE = 0
 PH_MD = 1          # plain MD: I_TARGET steps, stop early at convergence if R_FORCE_TOL > 0
 PH_CYCLE_STEP = 2  # the one MD step of a cycle, then the affine strain step by R_FACTOR
 PH_RELAX = 3       # NVE until |F|, |τ| < R_FORCE_TOL or I_TARGET steps, then statistics + decision
+                   # (I_TARGET: I_RELAX_CAP in a compression cycle, I_FINAL_CAP for the final state and settling)
 PH_FAILED = 4
 
 FAIL_BOX = 1          # the strain step would make the box smaller than two interaction ranges
@@ -66,19 +67,20 @@ SETTLE_MAX_ITERATIONS = 20  # as protocols.Compressor._settle
 MODE_COMPRESS = 0  # compression cycles
 MODE_SETTLE = 1    # settling tries
 MODE_RESTORED = 2  # the tries failed; the relaxed overshoot was restored and is measured once more
+MODE_FINAL = 3     # the overshoot of an unconverged cycle relaxes on with the final cap (final_relax_steps)
 
 # sys_int columns (int64)
 (I_PHASE, I_STEPPING, I_STEPS, I_TARGET, I_CYCLE, I_MAX_CYCLES, I_JAMMED, I_SETTLE_MODE, I_SETTLE_ITER,
  I_SETTLE_ENABLED, I_PROTOCOL, I_LEVER, I_NEED_REBUILD, I_MEASURE, I_DEFORM, I_RESET, I_CONVERGED,
  I_VIOLATION, I_REBUILDS, I_MD_STEPS, I_FAIL, I_NCX, I_NCY, I_CELL_ALLOC_X, I_CELL_ALLOC_Y,
  I_CELL_OFFSET, I_FIRST, I_COUNT, I_LOG_COUNT, I_KICK_DUE, I_KICKS, I_KICKS_READY, I_KICK_EVERY, I_SNAPSHOT,
- I_RESTORE, I_SNAP_CONVERGED) = range(36)
-N_INT = 36
+ I_RESTORE, I_SNAP_CONVERGED, I_RELAX_CAP, I_FINAL_CAP, I_JAM_NEEDS_RELAXED) = range(39)
+N_INT = 39
 
 # sys_real columns (float64)
 (R_BOX_X, R_BOX_Y, R_BUILD_X, R_BUILD_Y, R_SKIN, R_RMAX, R_DT, R_KN, R_KT, R_GAMMA_N, R_GAMMA_T, R_MU,
  R_MU_TARGET, R_FORCE_TOL, R_TARGET_P, R_STRAIN_STEP, R_JAM_P, R_P_TOL, R_FACTOR, R_DEFORM, R_STRAIN,
- R_E1, R_P1, R_E0, R_P0, R_PREV_P, R_KICK_AMP, R_SNAP_BOX_X, R_SNAP_BOX_Y, R_SNAP_BUILD_X, R_SNAP_BUILD_Y) = range(31)
+ R_E1, R_P1, R_E0, R_P0, R_BELOW_P, R_KICK_AMP, R_SNAP_BOX_X, R_SNAP_BOX_Y, R_SNAP_BUILD_X, R_SNAP_BUILD_Y) = range(31)
 N_REAL = 31
 
 # columns of the per-particle snapshot ``snap_particle`` (the relaxed overshoot before settling)
@@ -373,6 +375,8 @@ def _control_after_step(status, sys_int, sys_real):
                 status[S_ANY_DEFORM] = 1
                 sys_int[b, I_PHASE] = PH_RELAX
                 sys_int[b, I_STEPS] = 0
+                settling = sys_int[b, I_SETTLE_MODE] == MODE_SETTLE
+                sys_int[b, I_TARGET] = sys_int[b, I_FINAL_CAP] if settling else sys_int[b, I_RELAX_CAP]
         elif phase == PH_RELAX:
             sys_int[b, I_STEPS] += 1
             if converged or sys_int[b, I_STEPS] >= sys_int[b, I_TARGET]:
@@ -514,21 +518,36 @@ def _settle_next(status, sys_int, sys_real, b):
 
 
 @cuda.jit(device=True)
-def _decide(status, sys_int, sys_real, log, b, virial, pressure):
+def _check_jamming(status, sys_int, sys_real, b, pressure, kept):
+    """protocols.Compressor._check_jamming: the first state above the jamming pressure that relaxed, or (with
+    jamming_requires_relaxed off) that stopped at its cap with a rigid backbone (fewer than half rattlers,
+    ``kept`` of the system's particles not); the friction switch of protocol "frictionless-until-jamming"."""
+    if sys_int[b, I_JAMMED] or pressure <= sys_real[b, R_JAM_P]:
+        return
+    if not sys_int[b, I_CONVERGED] and (sys_int[b, I_JAM_NEEDS_RELAXED] or 1.0 - kept / sys_int[b, I_COUNT] >= 0.5):
+        return
+    sys_int[b, I_JAMMED] = 1
+    if sys_int[b, I_PROTOCOL] == PROTOCOL_FRICTIONLESS_UNTIL_JAMMING:
+        sys_real[b, R_MU] = sys_real[b, R_MU_TARGET]
+        sys_int[b, I_RESET] = 1
+        status[S_ANY_RESET] = 1
+
+
+@cuda.jit(device=True)
+def _decide(status, sys_int, sys_real, log, b, virial, pressure, kept):
     """End of a relaxation: log row, jamming and friction switch, next cycle (with its agitation kick) /
-    settle (snapshot of the overshoot first) / restore the overshoot after failed settling / done (protocols.py)."""
+    the final relaxation of an unconverged overshoot / settle (snapshot of the overshoot first) / restore
+    the overshoot after failed settling / done (protocols.Compressor.run)."""
     mode = sys_int[b, I_SETTLE_MODE]
     if mode == MODE_COMPRESS:
         sys_int[b, I_CYCLE] += 1
-        if not sys_int[b, I_JAMMED] and sys_int[b, I_CONVERGED] and pressure > sys_real[b, R_JAM_P]:
-            sys_int[b, I_JAMMED] = 1
-            if sys_int[b, I_PROTOCOL] == PROTOCOL_FRICTIONLESS_UNTIL_JAMMING:
-                sys_real[b, R_MU] = sys_real[b, R_MU_TARGET]
-                sys_int[b, I_RESET] = 1
-                status[S_ANY_RESET] = 1
+    if mode == MODE_COMPRESS or mode == MODE_FINAL:
+        _check_jamming(status, sys_int, sys_real, b, pressure, kept)
     row = sys_int[b, I_LOG_COUNT]
     log[b, row, L_CYCLE] = sys_int[b, I_CYCLE]
-    log[b, row, L_MD_STEPS] = 0 if mode == MODE_RESTORED else 1 + sys_int[b, I_STEPS]
+    # a cycle's row counts its strain step's MD step; the final relaxation has none, the restored state no steps
+    steps = sys_int[b, I_STEPS]
+    log[b, row, L_MD_STEPS] = 0 if mode == MODE_RESTORED else steps if mode == MODE_FINAL else 1 + steps
     log[b, row, L_BOX_X] = sys_real[b, R_BOX_X]
     log[b, row, L_BOX_Y] = sys_real[b, R_BOX_Y]
     log[b, row, L_VIRIAL] = virial
@@ -563,7 +582,13 @@ def _decide(status, sys_int, sys_real, log, b, virial, pressure):
                 sys_real[b, R_E0] = sys_real[b, R_STRAIN]
                 sys_real[b, R_P0] = pressure
             _settle_next(status, sys_int, sys_real, b)
-    elif pressure >= target:
+    elif (mode == MODE_COMPRESS and pressure >= target and not sys_int[b, I_CONVERGED]
+          and sys_int[b, I_FINAL_CAP] > sys_int[b, I_RELAX_CAP]):
+        sys_int[b, I_SETTLE_MODE] = MODE_FINAL  # relax on with the final cap before judging the overshoot
+        sys_int[b, I_PHASE] = PH_RELAX
+        sys_int[b, I_STEPS] = 0
+        sys_int[b, I_TARGET] = sys_int[b, I_FINAL_CAP]
+    elif pressure >= (target if mode == MODE_COMPRESS else (1.0 - sys_real[b, R_P_TOL]) * target):
         if not sys_int[b, I_SETTLE_ENABLED] or close:
             _finish(status, sys_int, b, PH_DONE, 0)
         else:
@@ -577,12 +602,13 @@ def _decide(status, sys_int, sys_real, log, b, virial, pressure):
             sys_real[b, R_E1] = 0.0
             sys_real[b, R_P1] = pressure
             sys_real[b, R_E0] = -sys_real[b, R_STRAIN_STEP]
-            sys_real[b, R_P0] = sys_real[b, R_PREV_P]
+            sys_real[b, R_P0] = sys_real[b, R_BELOW_P]
             sys_real[b, R_STRAIN] = 0.0
             _settle_next(status, sys_int, sys_real, b)
     elif sys_int[b, I_CYCLE] >= sys_int[b, I_MAX_CYCLES]:
         _finish(status, sys_int, b, PH_FAILED, FAIL_MAX_CYCLES)
-    else:
+    else:  # the next cycle (also after a final relaxation that fell below the band)
+        sys_int[b, I_SETTLE_MODE] = MODE_COMPRESS
         sys_real[b, R_FACTOR] = 1.0 - sys_real[b, R_STRAIN_STEP]
         sys_int[b, I_PHASE] = PH_CYCLE_STEP
         if (sys_int[b, I_PROTOCOL] == PROTOCOL_AGITATED and not sys_int[b, I_JAMMED]
@@ -590,7 +616,8 @@ def _decide(status, sys_int, sys_real, log, b, virial, pressure):
             sys_int[b, I_KICK_DUE] = 1
             if sys_int[b, I_KICKS] >= sys_int[b, I_KICKS_READY]:
                 status[S_NEED_KICKS] = 1  # the host draws the next kicks before the next step
-    sys_real[b, R_PREV_P] = pressure
+    if pressure < target:  # the settling bracket's lower end: the last state below the target
+        sys_real[b, R_BELOW_P] = pressure
 
 
 @cuda.jit(device=True)
@@ -623,7 +650,7 @@ def _system_totals_and_decide(status, sys_int, sys_real, partial, log, shared):
             log[b, row, L_KE] = shared[0, Q_KE]
             log[b, row, L_MAXF2] = shared[0, Q_F2]
             log[b, row, L_MAXT] = shared[0, Q_T]
-            _decide(status, sys_int, sys_real, log, b, virial, pressure)
+            _decide(status, sys_int, sys_real, log, b, virial, pressure, shared[0, Q_ALIVE])
         cuda.syncthreads()
 
 
