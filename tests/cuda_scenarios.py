@@ -289,9 +289,31 @@ def time_limit_with_full_logs(engine):
     return {"log_rows": np.array(len(batch.logs[0])), "running": np.array(phase in (K.PH_CYCLE_STEP, K.PH_RELAX))}
 
 
+def scaling_rung_smoke(engine):
+    """``benchmarks/gpu_scaling_rung.py --smoke --samples 1`` (cuda only): the rung's two protocols as one batch
+    of 16-disk systems, compared with the numba engine's runs of the same seeds; the sample files it saved."""
+    import importlib.util
+    import json
+    import tempfile
+
+    path = Path(__file__).parents[1] / "benchmarks" / "gpu_scaling_rung.py"
+    spec = importlib.util.spec_from_file_location("gpu_scaling_rung", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    with tempfile.TemporaryDirectory() as tmp:
+        assert module.main(["--smoke", "--samples", "1", "--budget", "1e9", "--out", tmp]) == 0
+        record = json.loads((Path(tmp) / "gpu_scaling_rung.json").read_text())
+        saved = sorted(str(f.relative_to(Path(tmp) / "runs")) for f in (Path(tmp) / "runs").rglob("*.h5"))
+    compared = [v for comparison in record["comparison"].values() for v in comparison.values()]
+    return {"systems": np.array(record["systems"]), "finished": np.array(record["finished"]),
+            "differences": np.array([v["difference"] for v in compared if v["difference"] is not None]),
+            "saved": np.array(saved)}
+
+
 SCENARIOS = {"forces": forces, "rebuilds": rebuilds, "growth": growth, "protocol": protocol,
              "protocol_small_chunks": protocol_small_chunks, "ensemble": ensemble,
              "overflow_in_rebuild": overflow_in_rebuild, "time_limit_with_full_logs": time_limit_with_full_logs,
+             "scaling_rung_smoke": scaling_rung_smoke,
              **protocol_suite.scenarios_for("cuda")}  # the backend-parametrised suite's share
 
 
@@ -305,27 +327,8 @@ def run_all(engine: str, path: Path) -> None:
     np.savez(path, **arrays)
 
 
-def _yielding_block_manager() -> None:
-    """Let the simulator's block manager give up the GIL while it polls its threads.
-
-    numba's simulator runs each GPU thread as a Python thread and a manager loop that polls
-    ``is_alive`` of every thread without sleeping; it starves the workers (measured: 42 s for the
-    protocol scenario instead of 2 s). A ``sleep(0)`` in that poll changes nothing else.
-    """
-    from numba.cuda.simulator import kernel as simulator_kernel
-
-    thread_type = getattr(simulator_kernel, "BlockThread", None)
-    if thread_type is None:
-        return
-    is_alive = threading.Thread.is_alive
-
-    def polite_is_alive(self):
-        time.sleep(0)
-        return is_alive(self)
-
-    thread_type.is_alive = polite_is_alive
-
-
 if __name__ == "__main__":
-    _yielding_block_manager()
+    from jamstress.cuda.compat import yielding_simulator
+
+    yielding_simulator()
     run_all("cuda", Path(sys.argv[1]))

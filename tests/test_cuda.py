@@ -198,6 +198,14 @@ class TestCudaEqualsNumba:
             else:
                 assert np.array_equal(gpu[name], cpu[name]), name
 
+    def test_scaling_rung_smoke_equals_the_cpu_engine(self, simulated):
+        """benchmarks/gpu_scaling_rung.py --smoke: sample 0 of both protocols finishes as one simulated-GPU batch,
+        equal to the numba engine's run of the same seed in every compared quantity, and is saved as a sample file."""
+        r = simulated["scaling_rung_smoke"]
+        assert int(r["finished"]) == int(r["systems"]) == 2
+        assert r["differences"].size >= 10 and np.all(r["differences"] == 0)
+        assert list(r["saved"]) == ["frictional/sample_000.h5", "frictionless-until-jamming/sample_000.h5"]
+
     def test_chunk_length_does_not_matter(self, simulated):
         """Relaunching every 3 steps and draining the log every 2 rows changes no bit."""
         whole, chunked = simulated["protocol"], simulated["protocol_small_chunks"]

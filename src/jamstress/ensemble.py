@@ -139,14 +139,14 @@ def _compress_sample(spec: EnsembleSpec, index: int, paths: dict, backend: str) 
         runner = Compressor.resume(paths["checkpoint"], checkpoint_interval=spec.checkpoint_interval,
                                    progress=progress, threads=spec.threads, backend=backend)
     else:
-        packing, settings = _sample_start(spec, index)
+        packing, settings = sample_start(spec, index)
         runner = Compressor(packing, spec.model.build(), settings, checkpoint=paths["checkpoint"],
                             checkpoint_interval=spec.checkpoint_interval, progress=progress, threads=spec.threads,
                             backend=backend)
-    return _save_sample(runner.run(), spec, index, paths)
+    return save_sample(runner.run(), spec, index, paths)
 
 
-def _sample_start(spec: EnsembleSpec, index: int):
+def sample_start(spec: EnsembleSpec, index: int):
     """(dilute start, compress settings) of sample ``index``."""
     seed = sample_seed(spec.master_seed, index)
     pc = spec.packing
@@ -155,7 +155,9 @@ def _sample_start(spec: EnsembleSpec, index: int):
     return packing, spec.compress.model_copy(update={"seed": seed})
 
 
-def _save_sample(result, spec: EnsembleSpec, index: int, paths: dict) -> dict:
+def save_sample(result, spec: EnsembleSpec, index: int, paths: dict) -> dict:
+    """Write sample ``index``'s CompressionResult to ``paths["file"]`` with its ensemble metadata (protocol,
+    index, seeds, commit), remove its checkpoint and progress files; returns the compression summary."""
     result.packing = result.packing.replace(metadata={**result.packing.metadata, "ensemble": {
         "protocol": spec.protocol, "index": index, "seed": sample_seed(spec.master_seed, index),
         "master_seed": spec.master_seed, "git_commit": _git_commit()}})
@@ -168,13 +170,13 @@ def _save_sample(result, spec: EnsembleSpec, index: int, paths: dict) -> dict:
 def _run_as_batch(backend: str, todo: list, by_protocol: dict, outdir: Path, manifest: "Manifest") -> None:
     """Every pending sample as one batch of a batching backend (its ``compress_batch``); no checkpoints there."""
     specs = [by_protocol[e["protocol"]] for e in todo]
-    starts = [_sample_start(spec, e["index"]) for spec, e in zip(specs, todo)]
+    starts = [sample_start(spec, e["index"]) for spec, e in zip(specs, todo)]
     compress_batch = backends.load(backend).compress_batch
     results = compress_batch([p for p, _ in starts], [spec.model.build() for spec in specs], [s for _, s in starts])
     for entry, spec, result in zip(todo, specs, results):
         paths = sample_paths(outdir, spec.protocol, entry["index"])
         paths["file"].parent.mkdir(parents=True, exist_ok=True)
-        entry.update(status="done", summary=_save_sample(result, spec, entry["index"], paths))
+        entry.update(status="done", summary=save_sample(result, spec, entry["index"], paths))
         entry["attempts"] += 1
     manifest.save()
 

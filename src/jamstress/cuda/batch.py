@@ -433,15 +433,18 @@ FAIL_TEXT = {K.FAIL_BOX: "the strain step makes the box smaller than two interac
 
 
 def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT_CHUNK_STEPS, progress=None,
-                   **batch_options) -> list[CompressionResult]:
+                   max_seconds: float | None = None, **batch_options) -> list[CompressionResult | None]:
     """``protocols.compress`` for B packings at once on the GPU, each with its own settings.
 
     packings      : list of periodic Packing
     model         : one HertzMindlin for all, or a list (one per packing): the target model
     settings_list : list of CompressSettings or dicts of compress settings, one per packing
     progress      : optional ``progress(system, row)`` with each per-cycle log row
+    max_seconds   : stop launching after this long (checked after each chunk); no checkpoints on this backend,
+                    so the systems still running then are given up
     batch_options : DeviceBatch's slot_capacity, cell_capacity, growth_margin, log_capacity, kick_capacity
-    Returns one CompressionResult per packing (same log fields and summary as the CPU engine).
+    Returns one CompressionResult per packing (same log fields and summary as the CPU engine); None for a
+    system that ``max_seconds`` stopped before the end.
     """
     packings = _checked_list(packings, "packings", Packing, "packing")
     models = list(model) if isinstance(model, (list, tuple)) else [model] * len(packings)
@@ -459,13 +462,14 @@ def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT
         start = m.with_mu(0.0) if s.protocol == "frictionless-until-jamming" else m
         sims.append(Simulation(p, start, s.dt, skin=s.skin))
     batch = DeviceBatch(sims, **batch_options)
-    batch.compress(settings, models, chunk_steps=chunk_steps, progress=progress)
+    batch.compress(settings, models, chunk_steps=chunk_steps, progress=progress, max_seconds=max_seconds)
     batch.download()
     for b, code in batch.failures():
         raise JamstressError(f"system {b}: {FAIL_TEXT[code]}")
     elapsed = time.perf_counter() - t0
     sys_int = batch.d["sys_int"].copy_to_host()
-    return [_result(batch, b, models[b], settings[b], sys_int[b], elapsed) for b in range(len(sims))]
+    return [_result(batch, b, models[b], settings[b], sys_int[b], elapsed) if sys_int[b, K.I_PHASE] == K.PH_DONE
+            else None for b in range(len(sims))]
 
 
 def _result(batch: DeviceBatch, b: int, model: HertzMindlin, settings: CompressSettings, state, elapsed: float):

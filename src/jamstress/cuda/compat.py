@@ -1,4 +1,4 @@
-"""numba-cuda under numpy >= 2.5 (the GPU machine's image has numpy 2.5.2).
+"""numba-cuda under numpy >= 2.5 (the GPU machine's image has numpy 2.5.2), and its simulator at speed.
 
 numba-cuda (0.30.4 at least) runs ``overload(np.row_stack)`` when its array module is first imported,
 which happens at the first real compile; numpy 2.5 removed ``np.row_stack``, so that compile raises
@@ -10,6 +10,8 @@ compiles), with a numpy that still has ``row_stack``, or where that module does 
 
 import importlib
 import importlib.util
+import threading
+import time
 
 import numpy as np
 from numba import config
@@ -28,3 +30,25 @@ def prepare_numba_cuda() -> None:
         pass
     finally:
         del np.row_stack
+
+
+def yielding_simulator() -> None:
+    """Let numba's CUDA simulator give up the GIL while it polls its threads (runs under NUMBA_ENABLE_CUDASIM=1).
+
+    The simulator runs each GPU thread as a Python thread and a block manager that polls ``is_alive``
+    of every thread without sleeping; it starves the workers (measured: 42 s for the protocol scenario of
+    tests/cuda_scenarios.py instead of 2 s). A ``sleep(0)`` in that poll changes nothing else. Does
+    nothing where the simulator's thread class is not found.
+    """
+    from numba.cuda.simulator import kernel as simulator_kernel
+
+    thread_type = getattr(simulator_kernel, "BlockThread", None)
+    if thread_type is None:
+        return
+    is_alive = threading.Thread.is_alive
+
+    def polite_is_alive(self):
+        time.sleep(0)
+        return is_alive(self)
+
+    thread_type.is_alive = polite_is_alive
