@@ -21,9 +21,9 @@ per-system control (step count, convergence, the protocol's strain step); after 
 contact statistics (virial, contacts, sliding contacts, rattlers by iterative removal, kinetic
 energy, max |F|, max |τ|: block-tree reductions of fixed shape, independent of the grid size) and
 the protocol decision (jamming, friction switch, agitation kicks, target pressure, the final
-relaxation with its own cap, settle; a snapshot of the overshoot, restored when settling fails). The host launches chunks of steps,
-reads the small ``status`` array, and draws the agitation kicks (numpy's generator, the CPU
-engine's numbers) a ring of ``kick_noise.shape[1]`` kicks ahead.
+relaxation with its own cap, settle; a snapshot of the overshoot, restored when settling fails).
+The host launches chunks of steps, reads the small ``status`` array, and draws the agitation kicks
+(numpy's generator, the CPU engine's numbers) a ring of ``kick_noise.shape[1]`` kicks ahead.
 """
 
 import math
@@ -520,8 +520,8 @@ def _settle_next(status, sys_int, sys_real, b):
 @cuda.jit(device=True)
 def _check_jamming(status, sys_int, sys_real, b, pressure, kept):
     """protocols.Compressor._check_jamming: the first state above the jamming pressure that relaxed, or (with
-    jamming_requires_relaxed off) that stopped at its cap with a rigid backbone (fewer than half rattlers,
-    ``kept`` of the system's particles not); the friction switch of protocol "frictionless-until-jamming"."""
+    jamming_requires_relaxed off) that stopped at its cap with a rigid backbone (fewer than half of its
+    particles rattlers; ``kept``: the non-rattlers); the friction switch of "frictionless-until-jamming"."""
     if sys_int[b, I_JAMMED] or pressure <= sys_real[b, R_JAM_P]:
         return
     if not sys_int[b, I_CONVERGED] and (sys_int[b, I_JAM_NEEDS_RELAXED] or 1.0 - kept / sys_int[b, I_COUNT] >= 0.5):
