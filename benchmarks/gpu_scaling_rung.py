@@ -55,11 +55,10 @@ def rung_specs(cell: str, samples: int, smoke: bool) -> list:
 
 
 def numbers(summary: dict) -> dict:
-    """The compared quantities of one compression summary, under the record names of docs/scaling.json."""
-    jam = summary.get("jamming") or {}
-    return {"packing_fraction": summary["packing_fraction"], "jamming_packing_fraction": jam.get("packing_fraction"),
-            "pressure": summary["pressure"], "z_mechanical": summary["z_mechanical"],
-            "md_steps": summary["md_steps"], "cycles": summary["cycles"]}
+    """The compared quantities and the wall time of one compression summary, as docs/scaling.json records them
+    (the pressure: the summary's, the last log row's)."""
+    record = scaling.summary_numbers(summary, summary["pressure"])
+    return {q: record[q] for q in (*QUANTITIES, "wall_time_s")}
 
 
 def cpu_reference(cell: str, specs: list, records: Path, smoke: bool) -> dict:
@@ -70,8 +69,7 @@ def cpu_reference(cell: str, specs: list, records: Path, smoke: bool) -> dict:
             for i in range(spec.samples):
                 packing, settings = ensemble.sample_start(spec, i)
                 result = js.compress(packing, spec.model.build(), **settings.model_dump())
-                ref.setdefault(spec.protocol, {})[i] = {**numbers(result.summary),
-                                                        "wall_time_s": result.summary["wall_time_s"]}
+                ref.setdefault(spec.protocol, {})[i] = numbers(result.summary)
         return ref
     data = scaling.load_records(records)
     ref = {}

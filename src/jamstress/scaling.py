@@ -157,14 +157,18 @@ def sample_record(path, analysis: dict) -> dict:
     if not summary or not ens:
         raise JamstressError(f"{path}: not an ensemble sample (no compression/ensemble metadata)")
     parts = sample_contributions(pk, analysis)
-    jam = summary.get("jamming") or {}
     return {"index": int(ens["index"]), "seed": int(ens["seed"]), "file": str(path),
-            "git_commit": ens.get("git_commit", "unknown"),
-            "packing_fraction": float(summary["packing_fraction"]),
+            "git_commit": ens.get("git_commit", "unknown"), **summary_numbers(summary, parts["vp"]["mean"]), **parts}
+
+
+def summary_numbers(summary: dict, pressure: float) -> dict:
+    """A sample record's numbers from its compression summary (``pressure``: the record's, from the packing)."""
+    jam = summary.get("jamming") or {}
+    return {"packing_fraction": float(summary["packing_fraction"]),
             "jamming_packing_fraction": None if jam.get("packing_fraction") is None else float(jam["packing_fraction"]),
-            "pressure": parts["vp"]["mean"], "z": float(summary["z"]), "z_mechanical": float(summary["z_mechanical"]),
+            "pressure": pressure, "z": float(summary["z"]), "z_mechanical": float(summary["z_mechanical"]),
             "md_steps": int(summary["md_steps"]), "cycles": int(summary["cycles"]),
-            "wall_time_s": float(summary["wall_time_s"]), "relaxed": bool(summary["relaxed"]), **parts}
+            "wall_time_s": float(summary["wall_time_s"]), "relaxed": bool(summary["relaxed"])}
 
 
 # ---------------------------------------------------------------------------- ensemble numbers
