@@ -217,7 +217,6 @@ def main(argv=None) -> int:
         if result is None:
             continue
         paths = ensemble.sample_paths(a.out / "runs", spec.protocol, i)
-        paths["file"].parent.mkdir(parents=True, exist_ok=True)
         ensemble.save_sample(result, spec, i, paths)
         cpu = reference.get(spec.protocol, {})
         record["comparison"][ensemble.sample_key(spec.protocol, i)] = compare(numbers(result.summary), cpu.get(i),

@@ -144,6 +144,8 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert abs(phi["frictionless-until-jamming"]) < 3
     assert f"**{phi['frictional']:+.1f}**" in md
     assert "frictional r3e-4 vs r1e-4: " in md and "N = 400, 1600" in md
+    assert scaling.q1_equivalent_rung(rows) is None  # r3e-4's frictional φ is beyond 2σ of r1e-4's
+    assert "**Q2's protocol:** " + scaling.q2_protocol_statement(rows) in md and "finds no rung within 2σ" in md
     assert (tmp_path / "figures" / "scaling_sp.png").stat().st_size > 0
     assert (tmp_path / "figures" / "scaling_exponents.png").stat().st_size > 0
     # φ against the paper's published φ (0.819 frictional), per rung, fastest first
@@ -416,6 +418,22 @@ def test_trend_slope_and_error_match_numpy_polyfit_and_scatter_beyond_the_errors
         assert t["dof"] == 2 and (t["chi2"] > 2) == scaled
     assert scaling._trend([(400, 1.0, 0.1)]) is None  # one N: no slope
     assert scaling._trend([(400, 1.0, 0.1), (1600, 2.0, None)]) is None  # a point without an error is left out
+
+
+def test_the_equivalent_rung_is_the_fastest_within_two_sigma_in_every_quantity_of_both_protocols():
+    def rows(rung, sigmas_by_protocol):
+        return [{"protocol": proto, "rung": rung, "reference": "paper", "sigma": s}
+                for proto, sigmas in zip(scaling.PROTOCOL_NAMES, sigmas_by_protocol) for s in sigmas]
+
+    close, far = [0.5, -1.9], [0.5, 2.1]
+    assert scaling.q1_equivalent_rung(rows("r3e-4", [far, close]) + rows("r1e-4", [close, close])) == "r1e-4"
+    assert scaling.q1_equivalent_rung(rows("r3e-4", [close, close]) + rows("r1e-4", [close, close])) == "r3e-4"
+    assert scaling.q1_equivalent_rung(rows("r3e-4", [close, [None]])) is None  # a quantity without an error
+    assert scaling.q1_equivalent_rung([r for r in rows("r3e-4", [close, close]) if r["protocol"] == "frictional"]) is None
+    assert scaling.q1_equivalent_rung(rows("r3e-4", [far, far]) + rows("r1e-4", [far, close])) is None
+    statement = scaling.q2_protocol_statement(rows("r3e-4", [far, close]) + rows("r1e-4", [close, close]))
+    assert statement.startswith("Q1 finds r1e-4 the fastest rung") and "finite-rate packings" in statement
+    assert "the paper's" in scaling.q2_protocol_statement(rows("r3e-4", [close, close]))
 
 
 def test_q2_verdict_reads_the_contrast_slopes_over_the_larger_n_against_the_paper_sign():

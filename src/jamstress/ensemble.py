@@ -157,10 +157,12 @@ def sample_start(spec: EnsembleSpec, index: int):
 
 def save_sample(result, spec: EnsembleSpec, index: int, paths: dict) -> dict:
     """Write sample ``index``'s CompressionResult to ``paths["file"]`` with its ensemble metadata (protocol,
-    index, seeds, commit), remove its checkpoint and progress files; returns the compression summary."""
+    index, seeds, commit), creating its folder, and remove its checkpoint and progress files; returns the
+    compression summary."""
     result.packing = result.packing.replace(metadata={**result.packing.metadata, "ensemble": {
         "protocol": spec.protocol, "index": index, "seed": sample_seed(spec.master_seed, index),
         "master_seed": spec.master_seed, "git_commit": _git_commit()}})
+    paths["file"].parent.mkdir(parents=True, exist_ok=True)
     result.save(paths["file"])
     paths["checkpoint"].unlink(missing_ok=True)
     paths["progress"].unlink(missing_ok=True)
@@ -175,7 +177,6 @@ def _run_as_batch(backend: str, todo: list, by_protocol: dict, outdir: Path, man
     results = compress_batch([p for p, _ in starts], [spec.model.build() for spec in specs], [s for _, s in starts])
     for entry, spec, result in zip(todo, specs, results):
         paths = sample_paths(outdir, spec.protocol, entry["index"])
-        paths["file"].parent.mkdir(parents=True, exist_ok=True)
         entry.update(status="done", summary=save_sample(result, spec, entry["index"], paths))
         entry["attempts"] += 1
     manifest.save()

@@ -63,9 +63,11 @@ RUNGS = {
     "paper": {"strain_step": 2e-5, "max_relax_steps": 2_000_000, "force_tol": 1e-7,
               "final_relax_steps": None, "jamming_requires_relaxed": True},
 }
+# the size ladder's rung: the quick protocol, which the issue prescribes until Q1 shows a cheaper equivalent one
+Q2_RUNG = "r3e-4"
 CELLS = {f"n{n}-{rung}": {"n": n, "rung": rung, "question": "Q1" if n <= 800 else "Q2"}
-         for n, rungs in ((400, RUNGS), (800, RUNGS), (1600, ("r3e-4",)), (3200, ("r3e-4",)),
-                          (6400, ("r3e-4",)), (16000, ("r3e-4",)))
+         for n, rungs in ((400, RUNGS), (800, RUNGS), (1600, (Q2_RUNG,)), (3200, (Q2_RUNG,)),
+                          (6400, (Q2_RUNG,)), (16000, (Q2_RUNG,)))
          for rung in rungs}
 # the campaign's order: (cell, samples per protocol); a cell listed twice grows on its second visit
 # n16000 gets JACKKNIFE_MIN_SAMPLES (the issue asks for at least 2): the fewest whose ν, η errors enter the trend
@@ -743,14 +745,20 @@ def _trend(points):
             "n_values": [int(p[0]) for p in pts]}
 
 
+def _rung_settings(rung: str) -> str:
+    """'strain step 3e-4, cap 2e4': a rung's strain step and relaxation cap, for titles."""
+    r = RUNGS[rung]
+    return f"strain step {r['strain_step']:.0e}, cap {r['max_relax_steps']:.0e}".replace("e-0", "e-").replace("e+0", "e")
+
+
 def ladder(data: dict) -> dict:
-    """Q2: per protocol, the r3e-4 entries by N (N = 400 included as the ladder's first rung)."""
+    """Q2: per protocol, the Q2_RUNG entries by N (N = 400 included as the ladder's first rung)."""
     out = {}
     for proto in PROTOCOL_NAMES:
         rows = []
         for cell, c in CELLS.items():
             e = data["entries"].get(entry_key(cell, proto))
-            if c["rung"] == "r3e-4" and e and e["samples"]:
+            if c["rung"] == Q2_RUNG and e and e["samples"]:
                 rows.append((c["n"], e))
         out[proto] = sorted(rows, key=lambda r: r[0])
     return out
@@ -793,7 +801,7 @@ def write_figures(data: dict, figdir) -> list[Path]:
     ax.set_yscale("log")
     ax.set_xlabel(r"wavenumber $k$ (1/length, reduced units)")
     ax.set_ylabel(r"$S_P(k)/\langle P\rangle^2$ (area)")
-    ax.set_title("pressure spectrum by N (strain step 3e-4, cap 2e4)", fontsize=9)
+    ax.set_title(f"pressure spectrum by N ({_rung_settings(Q2_RUNG)})", fontsize=9)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
@@ -930,13 +938,14 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
         L += ["", "Quantities: " + "; ".join(f"{q}: {lab}" for q, lab in
                                                  ((q, q1_values(data['entries'][entry_key('n400-r3e-4', PROTOCOL_NAMES[0])])[q][0])
                                                   for q in Q1_QUANTITIES)) + ".", ""]
-        L += ["**Q1 verdict (so far):** " + q1_verdict(rows), "", "φ at P = 72 minus the paper's published φ, by rung "
+        L += ["**Q1 verdict (so far):** " + q1_verdict(rows), "", "**Q2's protocol:** " + q2_protocol_statement(rows),
+              "", "φ at P = 72 minus the paper's published φ, by rung "
               "(fastest first): " + "; ".join(
                   f"{SHORT[proto]} " + ", ".join(f"{r} {d:+.4f}" for r, d in gaps) for proto, gaps in
                   ((p, published_gaps(data, p, PAPER[p]["packing_fraction"])) for p in PROTOCOL_NAMES) if gaps) + ".", ""]
     else:
         L += ["**Q1 verdict:** not yet measurable (fewer than two rungs with samples for a protocol).", ""]
-    L += ["## Q2: does the frictional ν rise and η fall with N? (strain step 3e-4, cap 2e4)", "",
+    L += [f"## Q2: does the frictional ν rise and η fall with N? ({_rung_settings(Q2_RUNG)})", "",
           "| N | protocol | samples | φ | φ_J | Z (non-rattlers) | ν | η |", "|---|---|---|---|---|---|---|---|"]
     lad = ladder(data)
     for proto, rows_ in lad.items():
@@ -1041,6 +1050,29 @@ def q1_verdict(rows: list[dict]) -> str:
             parts.append(f"{SHORT[proto]} {rung} vs {worst['reference']}: {len(beyond)} of {len(sel)} quantities beyond "
                          f"2σ (largest {worst['sigma']:+.1f}σ, {worst['label']})")
     return "; ".join(parts) + "." if parts else "no comparison with errors yet."
+
+
+def q1_equivalent_rung(rows: list[dict]) -> str | None:
+    """The fastest rung that Q1 finds equal to its reference in every protocol: compared in each of
+    PROTOCOL_NAMES, every quantity with an error and none beyond 2σ. None when no rung is."""
+    for rung in RUNGS:
+        by_protocol = [[r for r in rows if r["protocol"] == proto and r["rung"] == rung] for proto in PROTOCOL_NAMES]
+        if all(sel and all(r["sigma"] is not None and abs(r["sigma"]) <= 2 for r in sel) for sel in by_protocol):
+            return rung
+    return None
+
+
+def q2_protocol_statement(rows: list[dict]) -> str:
+    """Which rung Q1 supports for the size ladder, against the rung the ladder runs (Q2_RUNG)."""
+    rung = q1_equivalent_rung(rows)
+    if rung == Q2_RUNG:
+        return f"Q1 finds {Q2_RUNG} within 2σ of the finest rung in every quantity of both protocols, so the ladder's protocol is the paper's."
+    if rung is not None:
+        return (f"Q1 finds {rung} the fastest rung within 2σ of the finest one in every quantity of both protocols; the ladder runs "
+                f"{Q2_RUNG}, which Q1 does not, so its verdict is about the finite-rate packings.")
+    return (f"Q1 finds no rung within 2σ of the finest one in every quantity of both protocols, so the ladder uses the quick protocol "
+            f"({Q2_RUNG}), as the issue directs: its verdict is about the finite-rate packings, which differ from "
+            f"the paper protocol's at N = 400 (table above), and not about the paper's protocol.")
 
 
 GREEK = {"nu": "ν", "eta": "η"}
