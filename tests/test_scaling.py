@@ -177,6 +177,33 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert "**Q2 verdict (so far):** " + scaling.q2_verdict(trends) in md
 
 
+def test_report_lists_unfinished_samples_with_progress_except_those_the_records_hold(tmp_path):
+    """A run directory's manifest can list a sample as unfinished that another run directory finished and
+    recorded: the report's progress list leaves it out."""
+    from jamstress import ensemble
+
+    rng = np.random.default_rng(6)
+    records = tmp_path / "scaling.json"
+    entry = _fake_entry("n400-r3e-4", "frictional", 0.825, rng, samples=1)
+    scaling.save_records(records, {"version": scaling.RECORDS_VERSION,
+                                   "entries": {scaling.entry_key("n400-r3e-4", "frictional"): entry}})
+    celldir = tmp_path / "runs" / "n400-r3e-4"
+    samples = {}
+    for i, cycle in ((0, 11), (1, 22)):
+        samples[ensemble.sample_key("frictional", i)] = {"protocol": "frictional", "index": i, "status": "pending"}
+        progress = ensemble.sample_paths(celldir, "frictional", i)["progress"]
+        progress.parent.mkdir(parents=True, exist_ok=True)
+        progress.write_text(json.dumps({"cycle": cycle, "packing_fraction": 0.8, "pressure": 1e-3,
+                                        "target_pressure": 72.0, "phase": "compress", "elapsed": 120.0}))
+    (celldir / "manifest.json").write_text(json.dumps({"version": ensemble.MANIFEST_VERSION, "ensembles": {},
+                                                       "samples": samples}))
+    assert [r["key"] for r in scaling.running_samples(tmp_path / "runs")] == [
+        "n400-r3e-4/frictional/000", "n400-r3e-4/frictional/001"]
+    md = scaling.write_report(records, runs=tmp_path / "runs").read_text()
+    assert "- n400-r3e-4/frictional/001: cycle 22, φ 0.8000, P 0.001 / 72, compress, 2 min of wall time" in md
+    assert "n400-r3e-4/frictional/000" not in md  # sample 0 is in the records
+
+
 def test_an_n_with_fit_errors_only_is_marked_and_left_out_of_the_trend(tmp_path):
     """With fewer than JACKKNIFE_MIN_SAMPLES samples ν and η carry fit errors (from one or two samples' per-bin
     spreads), which understate the error: the report marks them and the trend leaves that N out."""

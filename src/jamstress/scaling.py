@@ -837,8 +837,9 @@ def write_figures(data: dict, figdir) -> list[Path]:
     return paths
 
 
-def running_samples(runs) -> list[dict]:
-    """Samples of the run directories under ``runs`` that are not finished: key, status and their last progress."""
+def running_samples(runs, records=None) -> list[dict]:
+    """Samples of the run directories under ``runs`` that are not finished, and that the records file
+    ``records`` (if given) does not hold (another run directory finished them): key, status, last progress."""
     from .ensemble import Manifest, sample_paths
 
     out = []
@@ -846,8 +847,9 @@ def running_samples(runs) -> list[dict]:
         celldir = Path(runs) / cell
         if not (celldir / "manifest.json").exists():
             continue
+        recorded = recorded_samples(records, cell) if records is not None else frozenset()
         for s in Manifest(celldir).samples():
-            if s["status"] == "done":
+            if s["status"] == "done" or (s["protocol"], s["index"]) in recorded:
                 continue
             row = {"key": f"{cell}/{s['protocol']}/{s['index']:03d}", "status": s["status"]}
             path = sample_paths(celldir, s["protocol"], s["index"])["progress"]
@@ -902,7 +904,7 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
             relaxed = f"{e['ensemble']['relaxed_samples']}/{got}" if e else "–"
             L.append(f"| {cell} | {SHORT[proto]} | {r['strain_step']:g} | {r['max_relax_steps']:g} | {r['force_tol']:g} "
                      f"| {got} / {planned} | {relaxed} | {steps} | {wall} | {commits} |")
-    live = [r for r in running_samples(runs) if "cycle" in r] if runs is not None else []
+    live = [r for r in running_samples(runs, records) if "cycle" in r] if runs is not None else []
     if live:
         L += ["", f"Unfinished samples with progress (at {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}):", ""]
         L += [f"- {r['key']}: cycle {r['cycle']}, φ {r['packing_fraction']:.4f}, P {r['pressure']:.3g} / "
