@@ -145,7 +145,7 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert f"**{phi['frictional']:+.1f}**" in md
     assert "frictional r3e-4 vs r1e-4: " in md and "N = 400, 1600" in md
     assert scaling.q1_equivalent_rung(rows) is None  # r3e-4's frictional φ is beyond 2σ of r1e-4's
-    assert "**Q2's protocol:** " + scaling.q2_protocol_statement(rows) in md and "finds no rung within 2σ" in md
+    assert "**Q2's protocol:** " + scaling.q2_protocol_statement(rows) in md and "no rung within 2σ of the r1e-4 rung" in md
     assert (tmp_path / "figures" / "scaling_sp.png").stat().st_size > 0
     assert (tmp_path / "figures" / "scaling_exponents.png").stat().st_size > 0
     # φ against the paper's published φ (0.819 frictional), per rung, fastest first
@@ -460,7 +460,7 @@ def test_the_equivalent_rung_is_the_fastest_within_two_sigma_in_every_quantity_o
     assert scaling.q1_equivalent_rung(rows("r3e-4", [far, far]) + rows("r1e-4", [far, close])) is None
     statement = scaling.q2_protocol_statement(rows("r3e-4", [far, close]) + rows("r1e-4", [close, close]))
     assert statement.startswith("Q1 finds r1e-4 the fastest rung") and "finite-rate packings" in statement
-    assert "the paper's" in scaling.q2_protocol_statement(rows("r3e-4", [close, close]))
+    assert "stands for the paper rung's protocol" in scaling.q2_protocol_statement(rows("r3e-4", [close, close]))
 
 
 def test_q2_verdict_reads_the_contrast_slopes_over_the_larger_n_against_the_paper_sign():

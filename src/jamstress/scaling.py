@@ -1067,14 +1067,16 @@ def q1_equivalent_rung(rows: list[dict]) -> str | None:
 def q2_protocol_statement(rows: list[dict]) -> str:
     """Which rung Q1 supports for the size ladder, against the rung the ladder runs (Q2_RUNG)."""
     rung = q1_equivalent_rung(rows)
+    ref = f"the {rows[0]['reference']} rung" if rows else "the finest rung"
     if rung == Q2_RUNG:
-        return f"Q1 finds {Q2_RUNG} within 2σ of the finest rung in every quantity of both protocols, so the ladder's protocol is the paper's."
+        return (f"Q1 finds {Q2_RUNG} within 2σ of {ref} in every quantity of both protocols, so the ladder's "
+                f"verdict stands for {ref}'s protocol within Q1's errors.")
     if rung is not None:
-        return (f"Q1 finds {rung} the fastest rung within 2σ of the finest one in every quantity of both protocols; the ladder runs "
-                f"{Q2_RUNG}, which Q1 does not, so its verdict is about the finite-rate packings.")
-    return (f"Q1 finds no rung within 2σ of the finest one in every quantity of both protocols, so the ladder uses the quick protocol "
-            f"({Q2_RUNG}), as the issue directs: its verdict is about the finite-rate packings, which differ from "
-            f"the paper protocol's at N = 400 (table above), and not about the paper's protocol.")
+        return (f"Q1 finds {rung} the fastest rung within 2σ of {ref} in every quantity of both protocols; the "
+                f"ladder runs {Q2_RUNG}, which is not, so its verdict is about {Q2_RUNG}'s finite-rate packings.")
+    return (f"Q1 finds no rung within 2σ of {ref} in every quantity of both protocols, so the ladder uses the quick "
+            f"protocol ({Q2_RUNG}), as the issue directs: its verdict is about those finite-rate packings, which "
+            f"at N = 400 differ from {ref}'s (table above).")
 
 
 GREEK = {"nu": "ν", "eta": "η"}
