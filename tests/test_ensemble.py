@@ -188,4 +188,10 @@ def test_progress_eta_uses_the_typical_wall_time_until_a_sample_of_its_own_finis
     assert _progress_state(manifest, tmp_path, scope, running, queued, [], workers=2)["eta_s"] is None
     state = _progress_state(manifest, tmp_path, scope, running, queued, [100.0], workers=2)
     assert state["eta_s"] == pytest.approx((100.0 + 2 * 100.0) / 2)  # one queued, two running at 0 s elapsed
-    assert (state["done"], state["total"], state["queued"]) == (0, 3, 1)
+    assert (state["done"], state["total"], state["queued"]) == (0, 3, 1) and not state["eta_is_lower_bound"]
+    # a running sample past the typical time: its remainder is unknown, counted as zero, and the ETA a lower bound
+    progress = sample_paths(tmp_path, "frictional", running[0]["index"])["progress"]
+    progress.parent.mkdir(parents=True, exist_ok=True)
+    progress.write_text(json.dumps({"elapsed": 150.0}))
+    state = _progress_state(manifest, tmp_path, scope, running, queued, [100.0], workers=2)
+    assert state["eta_s"] == pytest.approx((100.0 + 0.0 + 100.0) / 2) and state["eta_is_lower_bound"]

@@ -212,6 +212,8 @@ class EnsembleProgress:
             return
         eta = state["eta_s"]
         eta_text = "?" if eta is None else time.strftime("%H:%M:%S", time.gmtime(eta)) if eta < 86400 else f"{eta / 86400:.1f} d"
+        if eta is not None and state["eta_is_lower_bound"]:
+            eta_text = f"≥ {eta_text} (a sample runs past the typical time)"
         lines = [f"samples {state['done']}/{state['total']} done, {state['failed']} failed, {state['queued']} queued  "
                  f"elapsed {time.strftime('%H:%M:%S', time.gmtime(time.perf_counter() - self.started))}  ETA {eta_text}"]
         for r in state["running"]:

@@ -335,8 +335,9 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     workers   : parallel samples (default: the machine's cores)
     scheduler : None (local process pool), "local" (Dask LocalCluster) or a Dask scheduler address
     retries   : attempts after a failure before a sample is marked "failed" (this run)
-    progress  : called about once a second with {"done", "total", "failed", "running": [...], "eta_s"}; "done"
-                and "total" count the samples this call covers (``first`` on, not in ``skip``)
+    progress  : called about once a second with {"done", "total", "failed", "running": [...], "eta_s",
+                "eta_is_lower_bound"}; "done" and "total" count the samples this call covers (``first`` on, not in
+                ``skip``); the ETA is a lower bound while a running sample is past the typical wall time
     backend   : a name of ``jamstress.backends``: with the capability "batching" ("cuda") all pending samples
                 run as one batch in this process; otherwise ("numba") in the workers, each sample
                 checkpointed (the backend needs "checkpoints")
@@ -440,7 +441,8 @@ def _pass_on_warnings(summary: dict, key: str, warned: set) -> None:
 
 def _progress_state(manifest, outdir, scope, running, queue, durations, workers) -> dict:
     """The ``progress`` dict: ``scope`` (the manifest entries this run covers) gives "done" and "total";
-    the ETA spreads the mean of ``durations`` over what is queued and what still runs."""
+    the ETA spreads the mean of ``durations`` over what is queued and what still runs. A running sample past
+    that mean has an unknown remainder, counted as zero: the ETA is then a lower bound ("eta_is_lower_bound")."""
     live = []
     for entry in running:
         path = sample_paths(outdir, entry["protocol"], entry["index"])["progress"]
@@ -450,11 +452,11 @@ def _progress_state(manifest, outdir, scope, running, queue, durations, workers)
             row = {}
         live.append({"key": sample_key(entry["protocol"], entry["index"]), **row})
     done = sum(entry["status"] == "done" for entry in scope)
-    eta = None
+    eta, overdue = None, False
     if durations:
         mean = float(np.mean(durations))
         elapsed = [r.get("elapsed", 0.0) for r in live]
         remaining = len(queue) * mean + sum(max(0.0, mean - e) for e in elapsed)
-        eta = remaining / max(1, workers)
+        eta, overdue = remaining / max(1, workers), any(e > mean for e in elapsed)
     return {"done": done, "total": len(scope), "failed": len(manifest.samples(status="failed")), "running": live,
-            "queued": len(queue), "eta_s": eta}
+            "queued": len(queue), "eta_s": eta, "eta_is_lower_bound": overdue}

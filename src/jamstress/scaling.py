@@ -515,7 +515,9 @@ def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | 
                 live = "; ".join(f"{r['key']} cycle {r.get('cycle', '?')} φ {r.get('packing_fraction', float('nan')):.4f} "
                                  f"P {r.get('pressure', float('nan')):.3g} {r.get('phase', '')} "
                                  f"{r.get('elapsed', 0.0):.0f} s" for r in st["running"])
-                log(f"{c}: {st['done']}/{st['total']} done, eta {'?' if eta is None else f'{eta / 60:.0f} min'}; {live}")
+                bound = "≥ " if st["eta_is_lower_bound"] else ""
+                log(f"{c}: {st['done']}/{st['total']} done, eta {'?' if eta is None else f'{bound}{eta / 60:.0f} min'}; "
+                    f"{live}")
             if progress:
                 progress(st)
 
