@@ -175,6 +175,10 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     for t in trends:
         assert f"| {t['label']} | {scaling._trend_cell(t['all'])} | {scaling._trend_cell(t['large'])} |" in md
     assert "**Q2 verdict (so far):** " + scaling.q2_verdict(trends) in md
+    assert scaling._so_far(data, "Q2") == " (so far)"  # the PLAN wants 8 samples at N = 1600; this has 4
+    full = {"entries": {scaling.entry_key(cell, p): {"samples": [{}] * n} for cell, n in scaling.PLAN
+                        for p in scaling.PROTOCOL_NAMES}}
+    assert scaling._so_far(full, "Q1") == scaling._so_far(full, "Q2") == ""
 
 
 def test_report_lists_unfinished_samples_with_progress_except_those_the_records_hold(tmp_path):

@@ -770,6 +770,13 @@ def _planned(cell: str) -> int:
     return max([n for c, n in PLAN if c == cell] or [0])
 
 
+def _so_far(data: dict, question: str) -> str:
+    """' (so far)' while a PLAN cell of ``question`` ("Q1" or "Q2") holds fewer samples of a protocol than planned."""
+    short = any(len(data["entries"].get(entry_key(cell, proto), {}).get("samples", [])) < n
+                for cell, n in PLAN if CELLS[cell]["question"] == question for proto in PROTOCOL_NAMES)
+    return " (so far)" if short else ""
+
+
 def write_figures(data: dict, figdir) -> list[Path]:
     """scaling_sp.png (S_P/⟨P⟩² for every N, both protocols, k⁻¹ guide) and scaling_exponents.png (ν, η vs N)."""
     from . import plotting  # noqa: F401 - selects the Agg backend
@@ -942,7 +949,7 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
         L += ["", "Quantities: " + "; ".join(f"{q}: {lab}" for q, lab in
                                                  ((q, q1_values(data['entries'][entry_key('n400-r3e-4', PROTOCOL_NAMES[0])])[q][0])
                                                   for q in Q1_QUANTITIES)) + ".", ""]
-        L += ["**Q1 verdict (so far):** " + q1_verdict(rows), "", "**Q2's protocol:** " + q2_protocol_statement(rows),
+        L += [f"**Q1 verdict{_so_far(data, 'Q1')}:** " + q1_verdict(rows), "", "**Q2's protocol:** " + q2_protocol_statement(rows),
               "", "φ at P = 72 minus the paper's published φ, by rung "
               "(fastest first): " + "; ".join(
                   f"{SHORT[proto]} " + ", ".join(f"{r} {d:+.4f}" for r, d in gaps) for proto, gaps in
@@ -988,7 +995,7 @@ def write_report(records, md_path=None, figdir=None, runs=None) -> Path:
           f"| quantity | slope over N = {', '.join(map(str, every))} (jackknife errors) | slope over N ≥ {Q2_COMPARABLE_N} |",
           "|---|---|---|"]
     L += [f"| {r['label']} | {_trend_cell(r['all'])} | {_trend_cell(r['large'])} |" for r in trends]
-    L += ["", "**Q2 verdict (so far):** " + q2_verdict(trends), ""]
+    L += ["", f"**Q2 verdict{_so_far(data, 'Q2')}:** " + q2_verdict(trends), ""]
     md_path.write_text("\n".join(L) + "\n")
     return md_path
 
