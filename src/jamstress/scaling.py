@@ -772,8 +772,8 @@ def _planned(cell: str) -> int:
 
 def _so_far(data: dict, question: str) -> str:
     """' (so far)' while a PLAN cell of ``question`` ("Q1" or "Q2") holds fewer samples of a protocol than planned."""
-    short = any(len(data["entries"].get(entry_key(cell, proto), {}).get("samples", [])) < n
-                for cell, n in PLAN if CELLS[cell]["question"] == question for proto in PROTOCOL_NAMES)
+    short = any(len(data["entries"].get(entry_key(cell, proto), {}).get("samples", [])) < _planned(cell)
+                for cell in dict(PLAN) if CELLS[cell]["question"] == question for proto in PROTOCOL_NAMES)
     return " (so far)" if short else ""
 
 
@@ -1076,7 +1076,8 @@ def q1_equivalent_rung(rows: list[dict]) -> str | None:
 def q2_protocol_statement(rows: list[dict]) -> str:
     """Which rung Q1 supports for the size ladder, against the rung the ladder runs (Q2_RUNG)."""
     rung = q1_equivalent_rung(rows)
-    ref = f"the {rows[0]['reference']} rung" if rows else "the finest rung"
+    references = {r["reference"] for r in rows}  # per protocol, the finest rung it has
+    ref = f"the {references.pop()} rung" if len(references) == 1 else "the finest rung"
     if rung == Q2_RUNG:
         return (f"Q1 finds {Q2_RUNG} within 2σ of {ref} in every quantity of both protocols, so the ladder's "
                 f"verdict stands for {ref}'s protocol within Q1's errors.")
