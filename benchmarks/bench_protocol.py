@@ -67,10 +67,10 @@ def run_lammps(packing: js.Packing, model: js.HertzMindlin, settings, threads: i
     s = settings
     skin = 0.3 * float(packing.radii.min())  # jamstress' default skin (simulation.py)
     args = list(lr.QUIET_ARGS)
-    pair = model.lammps_pair_style()
+    pair = model.lammps_pair_commands()
     if threads > 1:
         args += ["-pk", "omp", str(threads)]
-        pair = pair.replace("gran/hertz/history", "gran/hertz/history/omp")
+        pair[0] = pair[0].replace("gran/hertz/history", "gran/hertz/history/omp")
     lmp = lr.open_lammps(args)
     tol = s.force_tol
     try:
@@ -78,7 +78,7 @@ def run_lammps(packing: js.Packing, model: js.HertzMindlin, settings, threads: i
             data = os.path.join(tmp, "start.data")
             lr.write_data_file(data, packing.box, packing.positions, packing.radii)
             lmp.commands_list(_system_commands(data, skin=skin, dt=s.dt) + [
-                pair, "pair_coeff * *",
+                *pair,
                 "variable dlx internal 0.0", "variable dly internal 0.0", "variable zero equal 0.0",
                 "fix deform all deform 1 x variable v_dlx v_zero y variable v_dly v_zero remap x",
                 "variable f2 atom fx*fx+fy*fy", "compute tq all property/atom tqz", "variable t1 atom abs(c_tq)",

@@ -35,12 +35,18 @@ def _state(sim, prefix=""):
     return out
 
 
+FORCE_MODELS = {"seed": js.HertzMindlin(kn=2e5, gamma_n=30.0, mu=0.3, lever_arm="seed"),
+                "lammps": js.HertzMindlin(kn=2e5, gamma_n=30.0, mu=0.3, lever_arm="lammps"),
+                "restitution": js.HertzMindlin(kn=2e5, mu=0.3, lever_arm="lammps", damping="coeff_restitution",
+                                               restitution=0.4)}
+
+
 def forces(engine):
-    """Two lever-arm conventions: 10 steps, snapshot, one more step (the tests redo it with naive.py)."""
+    """Two lever-arm conventions and the restitution family: 10 steps, snapshot, one more step (the tests redo
+    it with naive.py)."""
     out = {}
     p = overlapping_packing(n=30, seed=3)
-    for lever in ("seed", "lammps"):
-        model = js.HertzMindlin(kn=2e5, gamma_n=30.0, mu=0.3, lever_arm=lever)
+    for lever, model in FORCE_MODELS.items():
         sim = js.Simulation(p, model, dt=5e-5, check_dt=False, backend=engine, sort="off")
         sim.run(10)
         out.update(_state(sim, f"{lever}_before_"))
@@ -49,11 +55,16 @@ def forces(engine):
     return out
 
 
+REBUILD_MODELS = (js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5),
+                  js.HertzMindlin(kn=2e5, mu=0.5, damping="coeff_restitution", restitution=0.2))
+
+
 def rebuilds(engine):
-    """A hot dense packing with a tiny skin (a rebuild every few steps), two systems in one batch, chunks of 7 steps."""
+    """A hot dense packing with a tiny skin (a rebuild every few steps), two systems in one batch, chunks of 7 steps;
+    the second system in the restitution family."""
     packings = [overlapping_packing(n=30, seed=7, v_scale=2.0), overlapping_packing(n=24, seed=8, v_scale=2.0)]
-    model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
-    sims = [js.Simulation(p, model, dt=5e-5, check_dt=False, skin=0.005, sort="off") for p in packings]
+    sims = [js.Simulation(p, model, dt=5e-5, check_dt=False, skin=0.005, sort="off")
+            for p, model in zip(packings, REBUILD_MODELS)]
     if engine == "cuda":
         from jamstress.cuda import DeviceBatch
 

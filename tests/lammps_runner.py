@@ -147,12 +147,13 @@ def run_lammps(
     velocities=None,
     omegas=None,
     *,
-    kn,
+    kn=None,
     kt=None,
-    gamma_n,
+    gamma_n=None,
     gamma_t=None,
-    mu,
+    mu=None,
     dampflag=1,
+    pair_commands=None,
     dt,
     n_steps,
     every=1,
@@ -172,7 +173,8 @@ def run_lammps(
     (masses density*pi*r^2, verified), ``comm_modify vel yes``,
     ``neighbor skin bin``, ``neigh_modify delay 0 every 1 check yes``,
     ``pair_style gran/hertz/history kn kt gamma_n gamma_t mu dampflag``
-    (None -> NULL), ``fix nve/sphere disc``, ``fix enforce2d``, ``timestep dt``.
+    (None -> NULL) or the given ``pair_commands`` (pair_style and pair_coeff, e.g. a
+    ``HertzMindlin.lammps_pair_commands()``), ``fix nve/sphere disc``, ``fix enforce2d``, ``timestep dt``.
     Then ``run 0`` (frame 0) and ``run every start 0 stop n_steps pre no post
     no`` chunks (frames every ``every`` steps up to ``n_steps``, which must be
     a multiple of ``every``); the chunks are bitwise one continuous run
@@ -247,9 +249,8 @@ def run_lammps(
                 f"set type 1 density/disc {_f(density)}",
                 f"neighbor {_f(skin)} bin",
                 "neigh_modify delay 0 every 1 check yes",
-                f"pair_style gran/hertz/history {_f(kn)} {_null(kt)} {_f(gamma_n)} "
-                f"{_null(gamma_t)} {_f(mu)} {int(dampflag)}",
-                "pair_coeff * *",
+                *(pair_commands or [f"pair_style gran/hertz/history {_f(kn)} {_null(kt)} {_f(gamma_n)} "
+                                    f"{_null(gamma_t)} {_f(mu)} {int(dampflag)}", "pair_coeff * *"]),
                 "fix 1 all nve/sphere disc",
                 "fix 2 all enforce2d",
                 f"timestep {_f(dt)}",

@@ -19,11 +19,15 @@ def lever_arms(kind, r, ri, rj):
 
 
 def pair_contact(xi, xj, vi, vj, wi, wj, ri, rj, mi, mj, spring, model, dt, box, update=True):
-    """DESIGN.md §2.2 for one pair, written with vectors. Returns (F_on_i, tau_i, tau_j, new_spring, touching)."""
+    """DESIGN.md §2.2 (or §2.2b for a restitution model) for one pair, written with vectors.
+    Returns (F_on_i, tau_i, tau_j, new_spring, touching)."""
     d = min_image(np.asarray(xi, float) - np.asarray(xj, float), box)
     r = float(np.hypot(*d))
     if r >= ri + rj:
         return np.zeros(2), 0.0, 0.0, np.zeros(2), False
+    if model.damping != "viscoelastic":
+        return restitution_contact(d, r, np.asarray(vi, float) - np.asarray(vj, float), wi, wj, ri, rj, mi, mj,
+                                   spring, model, dt, update)
     n = d / r
     delta = ri + rj - r
     vr = np.asarray(vi, float) - np.asarray(vj, float)
@@ -53,6 +57,42 @@ def pair_contact(xi, xj, vi, vj, wi, wj, ri, rj, mi, mj, spring, model, dt, box,
             ft = np.zeros(2)
     t = d[0] * ft[1] - d[1] * ft[0]
     return fn_vec + ft, -ai * t / r, -aj * t / r, xi_s, True
+
+
+def restitution_contact(d, r, vr, wi, wj, ri, rj, mi, mj, spring, model, dt, update):
+    """LAMMPS pair granular (hertz, damping coeff_restitution, tangential mindlin) for one touching pair:
+    η = β √(m_eff F_ne/δ) with β = −√(3/2)·2√(5/6) ln e/√(π² + ln² e), the history turned onto the tangent
+    plane at constant length before its increment, torque arms R − δ/2 (lever arm "lammps")."""
+    n = d / r
+    delta = ri + rj - r
+    vt = vr - (vr @ n) * n
+    slip_i, slip_j = lever_arms(model.lever_arm, r, ri, rj)
+    turn_i, turn_j = (ri - delta / 2, rj - delta / 2) if model.lever_arm == "lammps" else (slip_i, slip_j)
+    v_slip = vt - (slip_i * wi + slip_j * wj) * np.array([-n[1], n[0]])
+    a = math.sqrt(delta * ri * rj / (ri + rj))
+    meff = mi * mj / (mi + mj)
+    log_e = math.log(model.restitution)
+    beta = -math.sqrt(1.5) * 2 * math.sqrt(5 / 6) * log_e / math.sqrt(math.pi**2 + log_e**2)
+    f_elastic = model.kn * a * delta
+    eta = beta * math.sqrt(meff * f_elastic / delta)
+    fn = f_elastic - eta * (vr @ n)
+    cap = model.mu * abs(fn)
+    k, eta_t = model.effective_kt * a, model.effective_x_gamma_t * eta
+    xi_s = np.array(spring, float)
+    if update:
+        if abs(xi_s @ n) * k > 1e-10 * cap:
+            turned = xi_s - (xi_s @ n) * n
+            xi_s = turned * float(np.hypot(*xi_s)) / float(np.hypot(*turned))
+        xi_s = xi_s + v_slip * dt
+    ft = -k * xi_s - eta_t * v_slip
+    if float(np.hypot(*ft)) > cap:
+        if float(np.hypot(*xi_s)) != 0.0:
+            ft = ft * cap / float(np.hypot(*ft))
+            xi_s = -(ft + eta_t * v_slip) / k
+        else:
+            ft = np.zeros(2)
+    t = n[0] * ft[1] - n[1] * ft[0]
+    return fn * n + ft, -turn_i * t, -turn_j * t, xi_s, True
 
 
 def all_forces(pos, vel, omega, radii, mass, box, springs, model, dt, update=True):

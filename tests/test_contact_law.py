@@ -1,11 +1,17 @@
-"""The spring inversion (contact_law.spring_from_force) against the forward pair law, for every lever arm."""
+"""The spring inversion (contact_law.spring_from_force) against the forward pair law, for every lever arm and
+both damping families."""
 
 import numpy as np
 import pytest
 
+from jamstress import HertzMindlin
 from jamstress.contact_law import LEVER_CONTACT, LEVER_LAMMPS, LEVER_SEED, pair_law_cpu, spring_from_force
 
-KN, KT, GAMMA_N, GAMMA_T, DT = 2e5, 2e5 * 2 / 7, 40.0, 20.0, 1e-4
+KN, KT, DT = 2e5, 2e5 * 2 / 7, 1e-4
+DAMPINGS = {  # (damp_n, damp_t, family) as the law takes them
+    "viscoelastic": HertzMindlin(kn=KN, gamma_n=40.0, gamma_t=20.0).kernel_damping(),
+    "restitution": HertzMindlin(kn=KN, damping="coeff_restitution", restitution=0.3, x_gamma_t=0.7).kernel_damping(),
+}
 
 
 def _contacts(rng, m, mu):
@@ -21,12 +27,14 @@ def _contacts(rng, m, mu):
     return ri, rj, mi, mj, d, dv, wi, wj, spring0
 
 
+@pytest.mark.parametrize("damping", list(DAMPINGS))
 @pytest.mark.parametrize("lever", [LEVER_SEED, LEVER_LAMMPS, LEVER_CONTACT])
 @pytest.mark.parametrize("mu", [0.5, 0.05])
-def test_inverting_the_forward_law_gives_back_its_spring(lever, mu):
+def test_inverting_the_forward_law_gives_back_its_spring(lever, mu, damping):
     """With μ = 0.05 most contacts slide (Coulomb cap: spring and force rescaled together); the
     inversion of the force the law returns is the spring it returns, to round-off, for each lever arm."""
     rng = np.random.default_rng(lever * 10 + int(mu * 100))
+    damp_n, damp_t, family = DAMPINGS[damping]
     m = 400
     ri, rj, mi, mj, d, dv, wi, wj, spring0 = _contacts(rng, m, mu)
     force = np.zeros((m, 2))
@@ -34,16 +42,16 @@ def test_inverting_the_forward_law_gives_back_its_spring(lever, mu):
     sliding = 0
     for k in range(m):
         touch, fx, fy, _, _, sx, sy = pair_law_cpu(d[k, 0], d[k, 1], dv[k, 0], dv[k, 1], wi[k], wj[k], ri[k], rj[k],
-                                                   mi[k], mj[k], spring0[k, 0], spring0[k, 1], KN, KT, GAMMA_N,
-                                                   GAMMA_T, mu, lever, DT, True)
+                                                   mi[k], mj[k], spring0[k, 0], spring0[k, 1], KN, KT, damp_n,
+                                                   damp_t, mu, lever, family, DT, True)
         assert touch
         force[k], spring[k] = (fx, fy), (sx, sy)
         sliding += not np.allclose((sx, sy), spring0[k], rtol=1e-6, atol=0) and np.hypot(sx, sy) < np.hypot(*spring0[k])
-    inverted = spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, KT, GAMMA_T, lever)
+    inverted = spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, KN, KT, damp_n, damp_t, lever, family)
     scale = np.abs(spring).max()
     assert np.abs(inverted - spring).max() <= 1e-10 * scale
     if mu == 0.05:
         assert sliding > m // 4
     # another lever arm's inversion is wrong by far more than round-off (the spins matter)
-    other = spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, KT, GAMMA_T, (lever + 1) % 3)
+    other = spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, KN, KT, damp_n, damp_t, (lever + 1) % 3, family)
     assert np.abs(other - spring).max() > 1e-4 * scale

@@ -61,13 +61,14 @@ def _springs(state, prefix):
 class TestEngineParity:
     """Physics every engine must reproduce; the cuda engine on the simulator, bit for bit like numba."""
 
-    @pytest.mark.parametrize("lever", ["seed", "lammps"])
+    @pytest.mark.parametrize("lever", ["seed", "lammps", "restitution"])
     def test_step_matches_naive_reference(self, engine_run, lever):
-        """One step after 10: forces, torques and springs equal the O(N²) vector reference of DESIGN §2.2."""
+        """One step after 10: forces, torques and springs equal the O(N²) vector reference of DESIGN §2.2
+        (§2.2b for "restitution")."""
         r = engine_run("forces")
         b, a = f"{lever}_before_", f"{lever}_after_"
         p = scenarios.overlapping_packing(n=30, seed=3)
-        model = js.HertzMindlin(kn=2e5, gamma_n=30.0, mu=0.3, lever_arm=lever)
+        model = scenarios.FORCE_MODELS[lever]
         dt = 5e-5
         vel = r[b + "velocities"] + 0.5 * dt * r[b + "forces"] / p.masses[:, None]
         om = r[b + "omegas"] + 0.5 * dt * r[b + "torques"] / p.inertia
@@ -84,8 +85,7 @@ class TestEngineParity:
     def test_history_survives_rebuilds(self, engine_run):
         """Tiny skin: many rebuilds; Newton's third law and the Coulomb bound hold, springs are carried."""
         r = engine_run("rebuilds")
-        model = js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.5)
-        for k in (0, 1):
+        for k, model in enumerate(scenarios.REBUILD_MODELS):
             s = f"s{k}_"
             assert int(r[s + "rebuilds"]) >= 8
             assert np.abs(r[s + "forces"].sum(axis=0)).max() <= 1e-11 * np.abs(r[s + "forces"]).max()

@@ -17,12 +17,15 @@ def springs_of(sim):
     return {(int(i), int(j)): s for i, j, s in zip(c.i, c.j, c.spring)}
 
 
+@pytest.mark.parametrize("damping", ["viscoelastic", "coeff_restitution"])
 @pytest.mark.parametrize("lever", ["seed", "lammps", "contact"])
 @pytest.mark.parametrize("damp", [True, False])
-def test_forces_match_naive_reference_after_steps(lever, damp):
-    """Forces, torques and springs of the engine equal the O(N²) vector reference (history built over 50 steps)."""
+def test_forces_match_naive_reference_after_steps(lever, damp, damping):
+    """Forces, torques and springs of the engine equal the O(N²) vector reference (history built over 50 steps),
+    for both damping families."""
     p = overlapping_packing(n=120, seed=3)
-    model = js.HertzMindlin(kn=2e5, gamma_n=30.0, mu=0.3, tangential_damping=damp, lever_arm=lever)
+    family = {"gamma_n": 30.0} if damping == "viscoelastic" else {"damping": damping, "restitution": 0.4}
+    model = js.HertzMindlin(kn=2e5, mu=0.3, tangential_damping=damp, lever_arm=lever, **family)
     sim = js.Simulation(p, model, dt=5e-5, check_dt=False)
     sim.run(50)
     springs_before = springs_of(sim)
@@ -164,7 +167,7 @@ def test_stick_then_slip_on_a_sheared_pair():
     history = []
     for step in range(1, int(2 * onset) + 1):
         _, fx, fy, ti, tj, sx, sy = pair_law_cpu(dx, dy, 0.0, v, 0.0, 0.0, ri, rj, 1.0, 1.0, sx, sy,
-                                                 kn, kt, 0.0, 0.0, mu, 1, dt, True)
+                                                 kn, kt, 0.0, 0.0, mu, 1, 0, dt, True)
         history.append((step, fy, sy))
     steps, ft, s = map(np.array, zip(*history))
     stick = steps < onset - 1
@@ -376,16 +379,18 @@ def test_active_window_must_be_a_non_negative_integer():
         js.Simulation(overlapping_packing(n=20), js.HertzMindlin(), dt=1e-4, active_window=-1)
 
 
+@pytest.mark.parametrize("damping", ["viscoelastic", "coeff_restitution"])
 @pytest.mark.parametrize("n_pairs", [0, 1, 127, 128, 129, 256, 300])
-def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pairs):
+def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pairs, damping):
     """The serial dense pass and the threaded block pass, on a pair list cut to n_pairs listed pairs (around
     multiples of PAIR_BLOCK = 128, and none at all), give the bits of the plain per-pair kernel + gather +
-    kick, and kick every particle, including those with no listed pair."""
+    kick, and kick every particle, including those with no listed pair; for both damping families."""
     from jamstress import engine, neighbors
 
     assert engine.PAIR_BLOCK == 128
-    sim = js.Simulation(overlapping_packing(n=200, seed=5), js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.4),
-                        dt=5e-5, check_dt=False, threads=1)
+    model = (js.HertzMindlin(kn=2e5, gamma_n=100.0, mu=0.4) if damping == "viscoelastic" else
+             js.HertzMindlin(kn=2e5, mu=0.4, damping=damping, restitution=0.4))
+    sim = js.Simulation(overlapping_packing(n=200, seed=5), model, dt=5e-5, check_dt=False, threads=1)
     sim.run(20)  # springs built up
     s, q = sim.engine_state, sim.engine_state.pairs
     assert q.partner.shape[0] > 300 and q.touch[:300].any() and not q.touch[:300].all()
@@ -393,7 +398,7 @@ def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pa
     partner = q.partner[:n_pairs].copy()
     col_start, col_pair = neighbors.transpose_pairs(row_start, partner)
     law = sim._law
-    kn, kt, gn, gt, mu, lever, dt = law
+    kn, kt, gn, gt, mu, lever, family, dt = law
 
     def fresh():
         return (s.vel.copy(), s.omega.copy(), q.spring[:n_pairs].copy(), np.zeros((n_pairs, 2)),
@@ -401,7 +406,7 @@ def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pa
 
     vel, omega, spring, pf, pt, touch, force, torque = ref = fresh()
     engine.pair_forces_serial(s.pos, vel, omega, s.radii, s.mass, s.box, row_start, partner, spring, kn, kt, gn, gt,
-                              mu, lever, dt, True, pf, pt, touch)
+                              mu, lever, family, dt, True, pf, pt, touch)
     engine.gather_serial(row_start, col_start, col_pair, pf, pt, force, torque)
     vel += s.kick_v[:, None] * force
     omega += s.kick_w * torque
@@ -410,7 +415,7 @@ def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pa
     values, slots = np.empty(18 * engine.PAIR_BLOCK), np.empty(4 * engine.PAIR_BLOCK, np.int64)
     vel2, omega2, spring2, pf2, _, touch2, force2, torque2 = serial = fresh()
     f2, t1 = engine._forces_and_kick_serial(s.pos, vel2, omega2, s.radii, s.mass, s.box, pair_row, partner, spring2,
-                                            kn, kt, gn, gt, mu, lever, dt, pf2, touch2, force2, torque2, s.kick_v,
+                                            kn, kt, gn, gt, mu, lever, family, dt, pf2, touch2, force2, torque2, s.kick_v,
                                             s.kick_w, 1.0, False, values, slots)
     for a, b in zip(ref, serial):
         if a is not pt:
@@ -419,7 +424,7 @@ def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pa
 
     _, _, spring3, pf3, pt3, touch3, _, _ = threaded = fresh()
     engine.pair_forces_blocked(s.pos, s.vel, s.omega, s.radii, s.mass, s.box, pair_row, partner, spring3, kn, kt, gn,
-                               gt, mu, lever, dt, pf3, pt3, touch3)
+                               gt, mu, lever, family, dt, pf3, pt3, touch3)
     for a, b in zip((spring, pf, pt, touch), (spring3, pf3, pt3, touch3)):
         assert a.tobytes() == b.tobytes()
     if n_pairs == 0:

@@ -105,7 +105,7 @@ def test_input_snippet_names_the_model_and_files(dense):
     model = js.HertzMindlin(kn=1e5, mu=0.3, lever_arm="seed")
     text = jio.lammps_input_snippet(dense, model, 1e-4, data_file="x.data")
     assert "read_data x.data" in text and "variable jsmass atomfile x.data.mass" in text
-    assert model.lammps_pair_style() in text and "fix 1 all nve/sphere disc" in text and "timestep 0.0001" in text
+    assert all(c in text for c in model.lammps_pair_commands()) and "fix 1 all nve/sphere disc" in text and "timestep 0.0001" in text
     assert "lever_arm='seed'" in text and "atom_modify map yes" in text
     assert text.index("atom_modify map yes") < text.index("read_data")
 

@@ -20,6 +20,8 @@ if not lammps_available():
     pytest.skip("LAMMPS (pip install lammps mpich) is not available", allow_module_level=True)
 
 MODEL = js.HertzMindlin(lever_arm="lammps")
+MODELS = {"viscoelastic": MODEL,  # gran/hertz/history, and pair granular with the restitution damping
+          "restitution": js.HertzMindlin(lever_arm="lammps", damping="coeff_restitution", restitution=0.3)}
 SMALL = dict(strain_step=5e-3, target_pressure=72.0, max_relax_steps=2000, final_relax_steps=1_000_000)  # ~1.4e5 steps
 # finite-rate settings for the whole protocols (validation): relaxations capped, the final state relaxed to 1e-7
 FINITE_RATE = dict(strain_step=5e-3, target_pressure=72.0, max_relax_steps=2000, final_relax_steps=3_000_000)
@@ -50,32 +52,47 @@ def test_a_lever_arm_lammps_does_not_have_is_a_one_line_error():
     assert "\n" not in str(err.value)
 
 
-def test_first_20_cycles_give_the_numba_positions(tmp_path):
+@pytest.mark.parametrize("family", list(MODELS))
+def test_first_20_cycles_give_the_numba_positions(tmp_path, family):
     """Same start (contacts from the first step), lever arm "lammps": 20 cycles, every relaxation the same
-    number of steps, positions within 1e-9 of the box length, the same per-cycle pressures to 1e-9."""
+    number of steps, positions within 1e-9 of the box length, the same per-cycle pressures to 1e-9.
+
+    The restitution family runs 2 cycles: from this start it amplifies a 1e-15 shift of the positions to
+    5e-4 of the box in 20 cycles, numba against numba (measured for e = 0.05, 0.3 and 0.9), so after 2
+    cycles the two engines' round-off differences are already at 1e-9."""
     from jamstress.lammps_backend.driver import LammpsCompressor
 
     start = _dense_start()
+    model = MODELS[family]
     settings = js.CompressSettings(strain_step=2e-4, max_relax_steps=400, target_pressure=1e4)
-    lmp = LammpsCompressor(start, MODEL, settings, workdir=tmp_path)
-    numba = js.Compressor(start.replace(masses=lmp.masses, inertia=None), MODEL, settings)
-    assert lmp.run(stop_after_cycles=20) is None and numba.run(stop_after_cycles=20) is None
+    lmp = LammpsCompressor(start, model, settings, workdir=tmp_path)
+    numba = js.Compressor(start.replace(masses=lmp.masses, inertia=None), model, settings)
+    cycles = 20 if family == "viscoelastic" else 2
+    assert lmp.run(stop_after_cycles=cycles) is None and numba.run(stop_after_cycles=cycles) is None
     got = lmp._snapshot()
     lmp.close()
     assert np.array_equal(lmp.log["md_steps"], numba.log["md_steps"])
-    assert np.array_equal(lmp.log["z"], numba.log["z"]) and max(numba.log["z"]) > 3  # contacts all along
+    # the restitution family leaves barely touching disks (overlap below the 1e-10 by which the positions
+    # differ): one contact may be counted on one side only
+    z_slack = 0.0 if family == "viscoelastic" else 2.0 / start.n
+    assert np.abs(np.array(lmp.log["z"]) - numba.log["z"]).max() <= z_slack + 1e-12
+    assert max(numba.log["z"]) > 3  # contacts all along
     err = np.abs(naive.min_image(got["x"] - numba.sim.positions, numba.sim.box)).max() / numba.sim.box.max()
     print("20 cycles: positions", err, "pressure", np.abs(np.array(lmp.log["pressure"]) / numba.log["pressure"] - 1).max())
     assert err <= 1e-9, err
     np.testing.assert_allclose(got["box"], numba.sim.box, rtol=1e-14)
     np.testing.assert_allclose(lmp.log["pressure"], numba.log["pressure"], rtol=1e-9)
     np.testing.assert_allclose(lmp.log["kinetic_energy"], numba.log["kinetic_energy"], rtol=1e-6)
-    assert sum(lmp.log["sliding_fraction"]) > 0  # the Coulomb cap was active in LAMMPS
+    if family == "viscoelastic":
+        assert sum(lmp.log["sliding_fraction"]) > 0  # the Coulomb cap was active in LAMMPS
+    else:  # pair granular's pair/local would change its own history: no sliding count
+        assert np.isnan(lmp.log["sliding_fraction"]).all()
 
 
-def test_a_small_protocol_ends_relaxed_on_target(tmp_path):
+@pytest.mark.parametrize("family", list(MODELS))
+def test_a_small_protocol_ends_relaxed_on_target(tmp_path, family):
     rows = []
-    res = js.compress(js.Packing.random(n=32, packing_fraction=0.6, seed=2), MODEL, "frictional",
+    res = js.compress(js.Packing.random(n=32, packing_fraction=0.6, seed=2), MODELS[family], "frictional",
                       backend="lammps", progress=rows.append, **SMALL)
     s = res.summary
     assert s["ranks"] == 1 and s["relaxed"] and abs(s["pressure"] - 72.0) <= 0.01 * 72.0

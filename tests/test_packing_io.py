@@ -94,7 +94,7 @@ def test_lammps_null_defaults_and_dampflag():
     m = js.HertzMindlin(kn=7.0, gamma_n=4.0)
     assert m.effective_kt == 2.0 and m.effective_gamma_t == 2.0
     assert js.HertzMindlin(kn=7.0, gamma_n=4.0, gamma_t=3.0, tangential_damping=False).effective_gamma_t == 0.0
-    assert m.lammps_pair_style() == "pair_style gran/hertz/history 7.0 NULL 4.0 NULL 0.5 1"
+    assert m.lammps_pair_commands() == ["pair_style gran/hertz/history 7.0 NULL 4.0 NULL 0.5 1", "pair_coeff * *"]
 
 
 def test_time_step_beyond_stability_bound_warns():

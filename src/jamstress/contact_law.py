@@ -1,11 +1,18 @@
-"""The pair contact law as one scalar function (DESIGN.md §2.2, §2.11).
+"""The pair contact law as one scalar function (DESIGN.md §2.2, §2.2b, §2.11).
 
 ``hertz_mindlin_pair`` sees only scalars, so the same source compiles under ``numba.njit`` (the
-CPU engine) and ``numba.cuda.jit(device=True)`` (a GPU engine). It follows LAMMPS
-``pair_style gran/hertz/history`` step by step; the only deliberate difference is that the
-Hertz factor is written in the pair-symmetric form ``δ·(R_i R_j)/(R_i+R_j)``, so that the
-pair (j, i) gives exactly the negated force of (i, j) (LAMMPS: ``(δ·R_i)·R_j/(R_i+R_j)``,
-which differs by at most one rounding).
+CPU engine) and ``numba.cuda.jit(device=True)`` (a GPU engine). It has two damping families:
+
+* ``DAMPING_VISCOELASTIC`` follows LAMMPS ``pair_style gran/hertz/history`` step by step; the only
+  deliberate difference is that the Hertz factor is written in the pair-symmetric form
+  ``δ·(R_i R_j)/(R_i+R_j)``, so that the pair (j, i) gives exactly the negated force of (i, j)
+  (LAMMPS: ``(δ·R_i)·R_j/(R_i+R_j)``, which differs by at most one rounding).
+* ``DAMPING_RESTITUTION`` follows LAMMPS ``pair_style granular`` with ``hertz k_n e``, ``damping
+  coeff_restitution`` and ``tangential mindlin k_t x_γt μ`` step by step: the damping
+  prefactor η = β √(m_eff F_ne/δ) with β fixed by the restitution e (``HertzMindlin.kernel_damping``
+  computes β as LAMMPS does), so that a head-on collision's restitution does not depend on its speed;
+  the history is rotated onto the tangent plane at constant magnitude before its increment; the
+  torque arm is R − δ/2 (LAMMPS' slip arm stays R). Its arithmetic is pair-antisymmetric as written.
 """
 
 import math
@@ -19,15 +26,24 @@ LEVER_SEED = 0  # |r_ij|/2 for both disks (exact angular momentum; the seed pape
 LEVER_LAMMPS = 1  # R_i and R_j
 LEVER_CONTACT = 2  # R_i − δ/2 and R_j − δ/2 (LIGGGHTS)
 
+DAMPING_VISCOELASTIC = 0  # gran/hertz/history: m_eff γ_n v_n √(δR*)
+DAMPING_RESTITUTION = 1  # pair granular damping coeff_restitution + tangential mindlin
+# pair granular's frame test: the history is rotated only where |ξ·n| k_t a > FRAME_EPSILON · μ F_n
+FRAME_EPSILON = 1e-10
+
 
 def hertz_mindlin_pair(dx, dy, dvx, dvy, wi, wj, ri, rj, mi, mj, sx, sy,
-                       kn, kt, gamma_n, gamma_t, mu, lever, dt, update_history):
+                       kn, kt, damp_n, damp_t, mu, lever, damping, dt, update_history):
     """Force and torques of one pair (i, j) and its new tangential spring.
 
     dx, dy    : x_i − x_j (minimum image);  dvx, dvy : v_i − v_j;  wi, wj : ω_z of i and j
     ri, rj    : radii;  mi, mj : masses;  sx, sy : spring ξ as seen from i (history)
-    kn, kt, gamma_n, gamma_t, mu : LAMMPS meaning (gamma_t already 0 for dampflag 0)
-    lever     : LEVER_SEED | LEVER_LAMMPS | LEVER_CONTACT
+    kn, kt, mu : LAMMPS meaning
+    damp_n, damp_t : DAMPING_VISCOELASTIC: γ_n and γ_t (already 0 for dampflag 0);
+                DAMPING_RESTITUTION: LAMMPS' β from e and x_γt (``HertzMindlin.kernel_damping``)
+    lever     : LEVER_SEED | LEVER_LAMMPS | LEVER_CONTACT ("lammps" under DAMPING_RESTITUTION:
+                slip arms R_i, R_j and torque arms R − δ/2, as pair granular)
+    damping   : DAMPING_VISCOELASTIC | DAMPING_RESTITUTION
     dt        : time step (history increment ξ += v_slip dt)
     update_history : False for LAMMPS' setup call (no increment, no projection)
 
@@ -38,6 +54,72 @@ def hertz_mindlin_pair(dx, dy, dvx, dvy, wi, wj, ri, rj, mi, mj, sx, sy,
     radsum = ri + rj
     if rsq >= radsum * radsum:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if damping == DAMPING_RESTITUTION:
+        # pair granular: unit normal n, contact radius a = √(δR*), η = β √(m_eff F_ne/δ)
+        r = math.sqrt(rsq)
+        rinv = 1.0 / r
+        delta = radsum - r
+        reff = ri * rj / radsum
+        nx = dx * rinv
+        ny = dy * rinv
+        vnnr = dvx * nx + dvy * ny
+        vtx = dvx - vnnr * nx
+        vty = dvy - vnnr * ny
+        if lever == LEVER_SEED:
+            slip_i = 0.5 * r
+            slip_j = 0.5 * r
+            arm_i = 0.5 * r
+            arm_j = 0.5 * r
+        elif lever == LEVER_LAMMPS:
+            slip_i = ri
+            slip_j = rj
+            arm_i = ri - 0.5 * delta
+            arm_j = rj - 0.5 * delta
+        else:
+            slip_i = ri - 0.5 * delta
+            slip_j = rj - 0.5 * delta
+            arm_i = slip_i
+            arm_j = slip_j
+        w = slip_i * wi + slip_j * wj
+        vtrx = vtx + w * ny
+        vtry = vty - w * nx
+        a = math.sqrt(delta * reff)
+        f_elastic = kn * a * delta
+        meff = mi * mj / (mi + mj)
+        eta = damp_n * math.sqrt(max(0.0, meff * f_elastic / delta))
+        f_normal = f_elastic - eta * vnnr
+        cap = abs(f_normal) * mu
+        k_a = kt * a
+        eta_t = damp_t * eta
+        if update_history:
+            rsht = sx * nx + sy * ny
+            if abs(rsht) * k_a > FRAME_EPSILON * cap:  # onto the tangent plane at constant |ξ|
+                shrmag = math.sqrt(sx * sx + sy * sy)
+                sx -= rsht * nx
+                sy -= rsht * ny
+                prjmag = math.sqrt(sx * sx + sy * sy)
+                scale = shrmag / prjmag if prjmag > 0.0 else 0.0
+                sx *= scale
+                sy *= scale
+            sx += dt * vtrx
+            sy += dt * vtry
+        fdx = -eta_t * vtrx
+        fdy = -eta_t * vtry
+        fsx = -k_a * sx + fdx
+        fsy = -k_a * sy + fdy
+        fs = math.sqrt(fsx * fsx + fsy * fsy)
+        if fs > cap:
+            if math.sqrt(sx * sx + sy * sy) != 0.0:
+                ratio = cap / fs
+                fsx *= ratio
+                fsy *= ratio
+                sx = (fsx - fdx) * (-1.0 / k_a)
+                sy = (fsy - fdy) * (-1.0 / k_a)
+            else:
+                fsx = 0.0
+                fsy = 0.0
+        tor = -(nx * fsy - ny * fsx)
+        return True, f_normal * nx + fsx, f_normal * ny + fsy, tor * arm_i, tor * arm_j, sx, sy
     r = math.sqrt(rsq)
     rinv = 1.0 / r
     rsqinv = 1.0 / rsq
@@ -61,7 +143,7 @@ def hertz_mindlin_pair(dx, dy, dvx, dvy, wi, wj, ri, rj, mi, mj, sx, sy,
 
     # normal force: Hertz contact + normal velocity damping, times √(δ R*)
     meff = mi * mj / (mi + mj)
-    damp = meff * gamma_n * vnnr * rsqinv
+    damp = meff * damp_n * vnnr * rsqinv
     ccel = kn * delta * rinv - damp
     polyhertz = math.sqrt(delta * (ri * rj) / radsum)
     ccel *= polyhertz
@@ -80,14 +162,14 @@ def hertz_mindlin_pair(dx, dy, dvx, dvy, wi, wj, ri, rj, mi, mj, sx, sy,
         sy -= rsht * dy
 
     # tangential trial force and Coulomb cap |F_t| <= mu |ccel r|
-    fsx = -polyhertz * (kt * sx + meff * gamma_t * vtrx)
-    fsy = -polyhertz * (kt * sy + meff * gamma_t * vtry)
+    fsx = -polyhertz * (kt * sx + meff * damp_t * vtrx)
+    fsy = -polyhertz * (kt * sy + meff * damp_t * vtry)
     fs = math.sqrt(fsx * fsx + fsy * fsy)
     fn = mu * abs(ccel * r)
     if fs > fn:
         if shrmag != 0.0:
-            sx = (fn / fs) * (sx + meff * gamma_t * vtrx / kt) - meff * gamma_t * vtrx / kt
-            sy = (fn / fs) * (sy + meff * gamma_t * vtry / kt) - meff * gamma_t * vtry / kt
+            sx = (fn / fs) * (sx + meff * damp_t * vtrx / kt) - meff * damp_t * vtrx / kt
+            sy = (fn / fs) * (sy + meff * damp_t * vtry / kt) - meff * damp_t * vtry / kt
             fsx *= fn / fs
             fsy *= fn / fs
         else:
@@ -103,15 +185,17 @@ def hertz_mindlin_pair(dx, dy, dvx, dvy, wi, wj, ri, rj, mi, mj, sx, sy,
 pair_law_cpu = numba.njit(cache=True)(hertz_mindlin_pair)
 
 
-def spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, kt, gamma_t, lever):
+def spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, kn, kt, damp_n, damp_t, lever, damping):
     """The tangential spring ξ (seen from i) for which the law above gives ``force``: its inverse in ξ.
 
     d (M, 2) x_i − x_j (minimum image), dv (M, 2) v_i − v_j, wi, wj (M,) ω_z, ri, rj, mi, mj (M,)
-    radii and masses, force (M, 2) the force on i; kt, gamma_t and ``lever`` (LEVER_*) as in
-    ``hertz_mindlin_pair``. From F_t = −√(δR*)(k_t ξ + m_eff γ_t v_tr), with the slip velocity v_tr
-    of the same lever arms, ξ = −(F_t/√(δR*) + m_eff γ_t v_tr)/k_t, projected on the tangent plane.
-    Exact for sliding contacts too (the Coulomb cap rescales ξ and F_t together). √(δR*) is taken
-    as (δ R_i) R_j/(R_i + R_j), LAMMPS' rounding; pairs with δ ≤ 0 get ξ = 0. Needs kt > 0.
+    radii and masses, force (M, 2) the force on i; kn, kt, damp_n, damp_t, ``lever`` (LEVER_*) and
+    ``damping`` (DAMPING_*) as in ``hertz_mindlin_pair``. With a = √(δR*) and the slip velocity v_tr
+    of the lever arms (both families slip with the same arms), the tangential force is F_t = −a(k_t ξ + m_eff γ_t v_tr)
+    (viscoelastic) or −k_t a ξ − x_γt η v_tr with η = β √(m_eff k_n a) (restitution), so ξ follows
+    from F_t, projected on the tangent plane. Exact for sliding contacts too (the Coulomb cap
+    rescales ξ and F_t together). a is taken as √((δ R_i) R_j/(R_i + R_j)), LAMMPS'
+    gran/hertz/history rounding; pairs with δ ≤ 0 get ξ = 0. Needs kt > 0.
     """
     r = np.hypot(d[:, 0], d[:, 1])
     nrm = d / r[:, None]
@@ -129,7 +213,11 @@ def spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, kt, gamma_t, lever):
     vtr = np.stack([vt[:, 0] + d[:, 1] * wr, vt[:, 1] - d[:, 0] * wr], axis=1)
     meff = mi * mj / (mi + mj)
     with np.errstate(invalid="ignore", divide="ignore"):
-        xi = -(ft / root[:, None] + meff[:, None] * gamma_t * vtr) / kt
+        if damping == DAMPING_RESTITUTION:
+            eta = damp_n * np.sqrt(meff * kn * root)
+            xi = -(ft + (damp_t * eta)[:, None] * vtr) / (kt * root)[:, None]
+        else:
+            xi = -(ft / root[:, None] + meff[:, None] * damp_t * vtr) / kt
     xi[root == 0] = 0.0
     xi -= (np.sum(xi * d, axis=1) / (r * r))[:, None] * d
     return xi

@@ -57,18 +57,23 @@ class EngineState(NamedTuple):
 
 
 class LawParameters(NamedTuple):
-    """The scalars of the pair law (``contact_law.hertz_mindlin_pair``) and the time step."""
+    """The scalars of the pair law (``contact_law.hertz_mindlin_pair``) and the time step.
+
+    ``damp_n``, ``damp_t`` and ``damping`` are ``HertzMindlin.kernel_damping()``: γ_n, γ_t under
+    DAMPING_VISCOELASTIC; LAMMPS' β from the restitution and x_γt under DAMPING_RESTITUTION.
+    """
     kn: float
     kt: float
-    gamma_n: float
-    gamma_t: float
+    damp_n: float
+    damp_t: float
     mu: float
     lever: int
+    damping: int
     dt: float
 
 
 def _pair_forces_impl(pos, vel, omega, radii, mass, box, row_start, partner, spring,
-                kn, kt, gamma_n, gamma_t, mu, lever, dt, update_history,
+                kn, kt, damp_n, damp_t, mu, lever, damping, dt, update_history,
                 pair_force, pair_torque, touch):
     """Evaluate every listed pair; write force on i (P,2), torques on (i, j) (P,2), touch (P,), spring."""
     n = pos.shape[0]
@@ -90,7 +95,7 @@ def _pair_forces_impl(pos, vel, omega, radii, mass, box, row_start, partner, spr
             t, fx, fy, ti, tj, sx, sy = pair_law_cpu(
                 dx, dy, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], omega[i], omega[j],
                 radii[i], radii[j], mass[i], mass[j], spring[k, 0], spring[k, 1],
-                kn, kt, gamma_n, gamma_t, mu, lever, dt, update_history)
+                kn, kt, damp_n, damp_t, mu, lever, damping, dt, update_history)
             touch[k] = t
             pair_force[k, 0] = fx
             pair_force[k, 1] = fy
@@ -164,7 +169,7 @@ def pair_rows(row_start):
 
 @numba.njit(cache=True, error_model="numpy")
 def _law_on_block(x, v, omega, radii, mass, lx, ly, pair_row, partner, xi, touch, first, last,
-                  kn, kt, gamma_n, gamma_t, mu, lever, dt, val, slot):
+                  kn, kt, damp_n, damp_t, mu, lever, damping, dt, val, slot):
     """The contact law over the listed pairs first..last-1 (≤ PAIR_BLOCK of them), history updated.
 
     x, v (2N,) and xi (2P,) are flat views of positions, velocities and springs; ``val`` (18 C,)
@@ -224,7 +229,7 @@ def _law_on_block(x, v, omega, radii, mass, lx, ly, pair_row, partner, xi, touch
             val[q], val[c + q], val[_U(2) * c + q], val[_U(3) * c + q], val[_U(4) * c + q],
             val[_U(5) * c + q], val[_U(6) * c + q], val[_U(7) * c + q], val[_U(8) * c + q],
             val[_U(9) * c + q], val[_U(10) * c + q], val[_U(11) * c + q],
-            kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
+            kn, kt, damp_n, damp_t, mu, lever, damping, dt, True)
         val[_U(12) * c + q] = fx
         val[_U(13) * c + q] = fy
         val[_U(14) * c + q] = ti
@@ -279,8 +284,8 @@ def _gather_and_kick(row_start, col_start, col_pair, pair_force, pair_torque, fo
 
 
 @numba.njit(parallel=True, cache=True, error_model="numpy")
-def pair_forces_blocked(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt, gamma_n, gamma_t, mu,
-                        lever, dt, pair_force, pair_torque, touch):
+def pair_forces_blocked(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt, damp_n, damp_t, mu,
+                        lever, damping, dt, pair_force, pair_torque, touch):
     """``pair_forces`` of a step (history updated), threaded over blocks of PAIR_BLOCK listed pairs, each
     through ``_law_on_block``: the same values in the same slots, so the same bits as ``pair_forces``."""
     x = pos.reshape(-1)
@@ -297,7 +302,8 @@ def pair_forces_blocked(pos, vel, omega, radii, mass, box, pair_row, partner, sp
         slot = np.empty(4 * PAIR_BLOCK, np.int64)
         first = block * PAIR_BLOCK
         m, apart = _law_on_block(x, v, omega, radii, mass, box[0], box[1], pair_row, partner, xi, touch, first,
-                                 min(first + PAIR_BLOCK, n_pairs), kn, kt, gamma_n, gamma_t, mu, lever, dt, val, slot)
+                                 min(first + PAIR_BLOCK, n_pairs), kn, kt, damp_n, damp_t, mu, lever, damping, dt,
+                                 val, slot)
         for column in range(np.int64(m)):
             q = _U(column)
             k = _U(slot[q])
@@ -318,8 +324,8 @@ def pair_forces_blocked(pos, vel, omega, radii, mass, box, pair_row, partner, sp
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt, gamma_n,
-                            gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
+def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt, damp_n,
+                            damp_t, mu, lever, damping, dt, pair_force, touch, force, torque, kick_v, kick_w,
                             keep, damped, val, slot):
     """Serial dense pass: pair forces scattered to both particles, then every particle's second half kick.
 
@@ -345,7 +351,8 @@ def _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner
     torque[:] = 0.0
     for first in range(0, n_pairs, PAIR_BLOCK):
         m, apart = _law_on_block(x, v, omega, radii, mass, box[0], box[1], pair_row, partner, xi, touch, first,
-                                 min(first + PAIR_BLOCK, n_pairs), kn, kt, gamma_n, gamma_t, mu, lever, dt, val, slot)
+                                 min(first + PAIR_BLOCK, n_pairs), kn, kt, damp_n, damp_t, mu, lever, damping, dt,
+                                 val, slot)
         for column in range(np.int64(m)):  # (c) scatter in pair order
             q = _U(column)
             k = _U(slot[q])
@@ -470,8 +477,8 @@ def _select_active(pos, vel, force, kick_v, radii, box, row_start, partner, touc
 
 
 @numba.njit(cache=True)
-def _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, gamma_n,
-                            gamma_t, mu, lever, dt, pair_force, touch, force, torque, kick_v, kick_w,
+def _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partner, spring, kn, kt, damp_n,
+                            damp_t, mu, lever, damping, dt, pair_force, touch, force, torque, kick_v, kick_w,
                             keep, damped, active, members, n_active):
     """``_forces_and_kick_serial`` restricted to pairs of active particles (see ``_select_active``).
 
@@ -507,7 +514,7 @@ def _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partne
             t, fx, fy, ti, tj, sx, sy = pair_law_cpu(
                 dx, dy, vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], omega[i], omega[j],
                 radii[i], radii[j], mass[i], mass[j], spring[k, 0], spring[k, 1],
-                kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
+                kn, kt, damp_n, damp_t, mu, lever, damping, dt, True)
             touch[k] = t
             pair_force[k, 0] = fx
             pair_force[k, 1] = fy
@@ -615,13 +622,13 @@ def evaluate(state, law, update_history, parallel):
     q = s.pairs
     if parallel:
         pair_forces(s.pos, s.vel, s.omega, s.radii, s.mass, s.box, q.row_start, q.partner, q.spring, law.kn,
-                    law.kt, law.gamma_n, law.gamma_t, law.mu, law.lever, law.dt, update_history, q.pair_force,
-                    q.pair_torque, q.touch)
+                    law.kt, law.damp_n, law.damp_t, law.mu, law.lever, law.damping, law.dt, update_history,
+                    q.pair_force, q.pair_torque, q.touch)
         gather(q.row_start, q.col_start, q.col_pair, q.pair_force, q.pair_torque, s.force, s.torque)
     else:
         pair_forces_serial(s.pos, s.vel, s.omega, s.radii, s.mass, s.box, q.row_start, q.partner, q.spring,
-                           law.kn, law.kt, law.gamma_n, law.gamma_t, law.mu, law.lever, law.dt, update_history,
-                           q.pair_force, q.pair_torque, q.touch)
+                           law.kn, law.kt, law.damp_n, law.damp_t, law.mu, law.lever, law.damping, law.dt,
+                           update_history, q.pair_force, q.pair_torque, q.touch)
         gather_serial(q.row_start, q.col_start, q.col_pair, q.pair_force, q.pair_torque, s.force, s.torque)
 
 
@@ -649,7 +656,7 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
     pos_build = state.pos_build
     box_build = state.box_build
     pairs = state.pairs
-    kn, kt, gamma_n, gamma_t, mu, lever, dt = law
+    kn, kt, damp_n, damp_t, mu, lever, damping, dt = law
     rebuilds = 0
     done = 0
     sparse_steps = 0
@@ -694,7 +701,7 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
             left = 1
         if sparse and 2 * n_active < n:
             f2, t1, fastest = _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partner, spring,
-                                                      kn, kt, gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
+                                                      kn, kt, damp_n, damp_t, mu, lever, damping, dt, pair_force, touch,
                                                       force, torque, kick_v, kick_w, keep, damped, active,
                                                       members, n_active)
             deferred = True
@@ -703,12 +710,12 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
                 left = 1
         elif parallel:
             pair_forces_blocked(pos, vel, omega, radii, mass, box, pair_row, partner, spring,
-                                kn, kt, gamma_n, gamma_t, mu, lever, dt, pair_force, pair_torque, touch)
+                                kn, kt, damp_n, damp_t, mu, lever, damping, dt, pair_force, pair_torque, touch)
             f2, t1 = _gather_and_kick(row_start, col_start, col_pair, pair_force, pair_torque, force, torque, vel,
                                       omega, kick_v, kick_w, keep, damped)
         else:
             f2, t1 = _forces_and_kick_serial(pos, vel, omega, radii, mass, box, pair_row, partner, spring, kn, kt,
-                                             gamma_n, gamma_t, mu, lever, dt, pair_force, touch,
+                                             damp_n, damp_t, mu, lever, damping, dt, pair_force, touch,
                                              force, torque, kick_v, kick_w, keep, damped, val, slot)
         done += 1
         left -= 1

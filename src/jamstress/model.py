@@ -1,27 +1,47 @@
-"""The contact model: ``HertzMindlin``, LAMMPS ``pair_style gran/hertz/history`` (DESIGN.md §2.2–2.3)."""
+"""The contact model: ``HertzMindlin``, LAMMPS ``pair_style gran/hertz/history`` or ``pair_style granular``
+with a restitution-based damping (DESIGN.md §2.2–2.3)."""
 
 from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
+from .contact_law import DAMPING_RESTITUTION, DAMPING_VISCOELASTIC
 from .errors import fail
 
 LEVER_ARMS = ("seed", "lammps", "contact")
 LEVER_ARM_CODE = {"seed": 0, "lammps": 1, "contact": 2}
+# the damping families: "viscoelastic" is gran/hertz/history's (pair granular's ``damping viscoelastic``),
+# "coeff_restitution" pair granular's ``damping coeff_restitution``. pair granular's ``damping tsuji`` (a
+# polynomial fit of the same constant) is not offered: LAMMPS multiplied it by √2 after 2025.7.22 (measured:
+# 2025.7.22 has no √2), so its meaning depends on the LAMMPS version
+DAMPINGS = ("viscoelastic", "coeff_restitution")
+# x_γt when not given: the ratio of gran/hertz/history's NULL, γ_t = ½ γ_n (LAMMPS itself has no default)
+DEFAULT_X_GAMMA_T = 0.5
+# √(3/2) and 2√(5/6) as LAMMPS writes them (gran_sub_mod_damping.cpp)
+_ROOT_THREE_BY_TWO = 1.22474487139158894067
+_TWO_ROOT_FIVE_BY_SIX = 1.82574185835055380345
 
 
 @dataclass(frozen=True)
 class HertzMindlin:
     """Hertz normal force + Mindlin tangential spring with history, Coulomb cap, damping.
 
-    The arguments mean exactly what LAMMPS' ``gran/hertz/history Kn Kt gamma_n gamma_t xmu
-    dampflag`` mean: ``kt=None`` is LAMMPS' NULL (2/7 kn), ``gamma_t=None`` is NULL (½ gamma_n),
-    ``tangential_damping=False`` is dampflag 0 (gamma_t forced to 0). ``mu=0`` gives frictionless
-    contacts. ``lever_arm`` selects the lever arms used for the slip velocity and the torque:
+    With ``damping="viscoelastic"`` (the default) the arguments mean exactly what LAMMPS'
+    ``gran/hertz/history Kn Kt gamma_n gamma_t xmu dampflag`` mean: ``kt=None`` is LAMMPS' NULL
+    (2/7 kn), ``gamma_t=None`` is NULL (½ gamma_n), ``tangential_damping=False`` is dampflag 0
+    (gamma_t forced to 0). ``mu=0`` gives frictionless contacts.
+
+    With ``damping="coeff_restitution"`` the model is LAMMPS' ``pair_style
+    granular`` with ``hertz kn e damping coeff_restitution tangential mindlin kt x_gamma_t mu``
+    (DESIGN.md §2.2b): the normal damping is set by the coefficient of restitution
+    ``restitution`` = e, so a head-on collision rebounds with e at every impact speed;
+    ``gamma_n`` is not used, ``gamma_t`` must stay None, and the tangential damping is
+    ``x_gamma_t`` times the normal one (None: 0.5, as gran/hertz/history's NULL;
+    ``tangential_damping=False``: 0). ``kt`` keeps its meaning (F_t = −k_t √(δR*) ξ − …). ``lever_arm`` selects the lever arms used for the slip velocity and the torque:
     "seed" (|r_ij|/2 for both disks: angular momentum exact, the seed paper's τ_ij), "lammps"
     (R_i, R_j), "contact" (R_i − δ/2, R_j − δ/2, as LIGGGHTS).
 
@@ -37,6 +57,9 @@ class HertzMindlin:
     mu: float = 0.5
     tangential_damping: bool = True
     lever_arm: str = "seed"
+    damping: str = "viscoelastic"
+    restitution: float | None = None
+    x_gamma_t: float | None = None
 
     def __post_init__(self):
         for name in ("kn", "gamma_n", "mu"):
@@ -61,6 +84,30 @@ class HertzMindlin:
             raise fail("lever_arm", self.lever_arm, f"expected one of {LEVER_ARMS}")
         if self.effective_kt == 0.0 and self.mu > 0:
             raise fail("kt", self.kt, "a frictional model (mu > 0) needs a positive tangential stiffness")
+        self._check_damping()
+
+    def _check_damping(self):
+        if self.damping not in DAMPINGS:
+            raise fail("damping", self.damping, f"expected one of {', '.join(DAMPINGS)}")
+        if self.damping == "viscoelastic":
+            for name in ("restitution", "x_gamma_t"):
+                if getattr(self, name) is not None:
+                    raise fail(name, getattr(self, name), 'only the restitution damping (damping="coeff_restitution") '
+                               'uses it')
+            return
+        e = self.restitution
+        if e is None or not isinstance(e, (int, float, np.floating, np.integer)) or not 0.0 < e <= 1.0:
+            raise fail("restitution", e, f'damping="{self.damping}" needs a coefficient of restitution 0 < e <= 1')
+        object.__setattr__(self, "restitution", float(e))
+        if self.gamma_t is not None:
+            raise fail("gamma_t", self.gamma_t, f'damping="{self.damping}" sets the tangential damping by x_gamma_t')
+        x = self.x_gamma_t
+        if x is not None:
+            if not isinstance(x, (int, float, np.floating, np.integer)) or not math.isfinite(x) or x < 0:
+                raise fail("x_gamma_t", x, "must be None or a finite number >= 0")
+            object.__setattr__(self, "x_gamma_t", float(x))
+        if self.mu > 0 and self.kt == 0.0:
+            raise fail("kt", self.kt, "a frictional model (mu > 0) needs a positive tangential stiffness")
 
     @property
     def effective_kt(self) -> float:
@@ -78,25 +125,53 @@ class HertzMindlin:
     def lever_arm_code(self) -> int:
         return LEVER_ARM_CODE[self.lever_arm]
 
-    def with_mu(self, mu: float) -> "HertzMindlin":
-        from dataclasses import replace
+    @property
+    def effective_x_gamma_t(self) -> float:
+        """x_γt as the restitution family uses it: None → 0.5; tangential_damping False → 0."""
+        if not self.tangential_damping:
+            return 0.0
+        return DEFAULT_X_GAMMA_T if self.x_gamma_t is None else self.x_gamma_t
 
+    @property
+    def restitution_damping_constant(self) -> float:
+        """β of pair granular's damping prefactor η = β √(m_eff F_ne/δ), from e as LAMMPS computes it
+        for a Hertz contact: β = −√(3/2)·2√(5/6) ln e / √(π² + ln² e)."""
+        if self.damping != "coeff_restitution":
+            raise fail("damping", self.damping, "the viscoelastic family has no restitution constant")
+        log_e = math.log(self.restitution)
+        return -_ROOT_THREE_BY_TWO * _TWO_ROOT_FIVE_BY_SIX * log_e / math.sqrt(math.pi * math.pi + log_e * log_e)
+
+    def kernel_damping(self) -> tuple[float, float, int]:
+        """(damp_n, damp_t, family code) as the pair law takes them (``contact_law.hertz_mindlin_pair``)."""
+        if self.damping == "viscoelastic":
+            return self.gamma_n, self.effective_gamma_t, DAMPING_VISCOELASTIC
+        return self.restitution_damping_constant, self.effective_x_gamma_t, DAMPING_RESTITUTION
+
+    def with_mu(self, mu: float) -> "HertzMindlin":
         return replace(self, mu=mu)
 
-    def lammps_pair_style(self) -> str:
-        """The equivalent LAMMPS command (lever arm "lammps" only reproduces it exactly)."""
-        kt = "NULL" if self.kt is None else repr(self.kt)
-        gt = "NULL" if self.gamma_t is None else repr(self.gamma_t)
-        return (f"pair_style gran/hertz/history {self.kn!r} {kt} {self.gamma_n!r} {gt} {self.mu!r} "
-                f"{int(bool(self.tangential_damping))}")
+    def lammps_pair_commands(self) -> list[str]:
+        """The equivalent LAMMPS pair_style and pair_coeff commands (lever arm "lammps" reproduces them)."""
+        if self.damping == "viscoelastic":
+            kt = "NULL" if self.kt is None else repr(self.kt)
+            gt = "NULL" if self.gamma_t is None else repr(self.gamma_t)
+            return [f"pair_style gran/hertz/history {self.kn!r} {kt} {self.gamma_n!r} {gt} {self.mu!r} "
+                    f"{int(bool(self.tangential_damping))}", "pair_coeff * *"]
+        return ["pair_style granular",
+                f"pair_coeff * * hertz {self.kn!r} {self.restitution!r} damping {self.damping} "
+                f"tangential mindlin {self.effective_kt!r} {self.effective_x_gamma_t!r} {self.mu!r}"]
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields; the restitution family's three only where they are used (older files lack them)."""
+        d = asdict(self)
+        if self.damping == "viscoelastic":
+            for name in ("damping", "restitution", "x_gamma_t"):
+                del d[name]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "HertzMindlin":
-        known = {k: d[k] for k in ("kn", "kt", "gamma_n", "gamma_t", "mu", "tangential_damping", "lever_arm") if k in d}
-        return cls(**known)
+        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
 
     # ------------------------------------------------------------------ time step bound
     def critical_time_step(self, radii: np.ndarray, masses: np.ndarray, max_overlap: float) -> float:

@@ -148,8 +148,8 @@ class Simulation:
     @property
     def _law(self) -> engine.LawParameters:
         m = self.model
-        return engine.LawParameters(m.kn, m.effective_kt, m.gamma_n, m.effective_gamma_t, m.mu, m.lever_arm_code,
-                                    self.dt)
+        damp_n, damp_t, damping = m.kernel_damping()
+        return engine.LawParameters(m.kn, m.effective_kt, damp_n, damp_t, m.mu, m.lever_arm_code, damping, self.dt)
 
     def _with_threads(self, fn, *args):
         if not self._parallel:

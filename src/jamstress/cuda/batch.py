@@ -158,8 +158,8 @@ class DeviceBatch:
             h["nbr"][f + src, slot] = f + dst
             h["spring"][f + src, slot] = spring
             h["pair_force"][f + src, slot] = pair_force
-            sys_int[b, [K.I_FIRST, K.I_COUNT, K.I_CELL_ALLOC_X, K.I_CELL_ALLOC_Y, K.I_CELL_OFFSET, K.I_LEVER]] = \
-                f, n, gx, gy, cell_offset[b], sim.model.lever_arm_code
+            sys_int[b, [K.I_FIRST, K.I_COUNT, K.I_CELL_ALLOC_X, K.I_CELL_ALLOC_Y, K.I_CELL_OFFSET, K.I_LEVER,
+                        K.I_DAMPING]] = f, n, gx, gy, cell_offset[b], sim.model.lever_arm_code, sim.model.kernel_damping()[2]
             self._set_model(sys_real, b, sim.model, sim.dt)
             sys_real[b, [K.R_BOX_X, K.R_BOX_Y]] = s.box
             sys_real[b, [K.R_BUILD_X, K.R_BUILD_Y]] = s.box_build
@@ -193,8 +193,9 @@ class DeviceBatch:
 
     @staticmethod
     def _set_model(sys_real, b, model: HertzMindlin, dt: float):
-        sys_real[b, [K.R_KN, K.R_KT, K.R_GAMMA_N, K.R_GAMMA_T, K.R_MU, K.R_DT]] = \
-            model.kn, model.effective_kt, model.gamma_n, model.effective_gamma_t, model.mu, dt
+        damp_n, damp_t, _ = model.kernel_damping()
+        sys_real[b, [K.R_KN, K.R_KT, K.R_DAMP_N, K.R_DAMP_T, K.R_MU, K.R_DT]] = \
+            model.kn, model.effective_kt, damp_n, damp_t, model.mu, dt
 
     @property
     def slot_capacity(self) -> int:

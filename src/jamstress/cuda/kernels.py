@@ -74,11 +74,11 @@ MODE_FINAL = 3     # the overshoot of an unconverged cycle relaxes on with the f
  I_SETTLE_ENABLED, I_PROTOCOL, I_LEVER, I_NEED_REBUILD, I_MEASURE, I_DEFORM, I_RESET, I_CONVERGED,
  I_VIOLATION, I_REBUILDS, I_MD_STEPS, I_FAIL, I_NCX, I_NCY, I_CELL_ALLOC_X, I_CELL_ALLOC_Y,
  I_CELL_OFFSET, I_FIRST, I_COUNT, I_LOG_COUNT, I_KICK_DUE, I_KICKS, I_KICKS_READY, I_KICK_EVERY, I_SNAPSHOT,
- I_RESTORE, I_SNAP_CONVERGED, I_RELAX_CAP, I_FINAL_CAP, I_JAM_NEEDS_RELAXED) = range(39)
-N_INT = 39
+ I_RESTORE, I_SNAP_CONVERGED, I_RELAX_CAP, I_FINAL_CAP, I_JAM_NEEDS_RELAXED, I_DAMPING) = range(40)
+N_INT = 40
 
 # sys_real columns (float64)
-(R_BOX_X, R_BOX_Y, R_BUILD_X, R_BUILD_Y, R_SKIN, R_RMAX, R_DT, R_KN, R_KT, R_GAMMA_N, R_GAMMA_T, R_MU,
+(R_BOX_X, R_BOX_Y, R_BUILD_X, R_BUILD_Y, R_SKIN, R_RMAX, R_DT, R_KN, R_KT, R_DAMP_N, R_DAMP_T, R_MU,
  R_MU_TARGET, R_FORCE_TOL, R_TARGET_P, R_STRAIN_STEP, R_JAM_P, R_P_TOL, R_FACTOR, R_DEFORM, R_STRAIN,
  R_E1, R_P1, R_E0, R_P0, R_BELOW_P, R_KICK_AMP, R_SNAP_BOX_X, R_SNAP_BOX_Y, R_SNAP_BUILD_X, R_SNAP_BUILD_Y) = range(31)
 N_REAL = 31
@@ -292,11 +292,12 @@ def _forces(status, sys_int, sys_real, system, pos, vel, omega, force, torque, r
         if b >= 0 and sys_int[b, I_STEPPING]:
             kn = sys_real[b, R_KN]
             kt = sys_real[b, R_KT]
-            gamma_n = sys_real[b, R_GAMMA_N]
-            gamma_t = sys_real[b, R_GAMMA_T]
+            damp_n = sys_real[b, R_DAMP_N]
+            damp_t = sys_real[b, R_DAMP_T]
             mu = sys_real[b, R_MU]
             dt = sys_real[b, R_DT]
             lever = sys_int[b, I_LEVER]
+            damping = sys_int[b, I_DAMPING]
             box_x = sys_real[b, R_BOX_X]
             box_y = sys_real[b, R_BOX_Y]
             fx = 0.0
@@ -314,7 +315,7 @@ def _forces(status, sys_int, sys_real, system, pos, vel, omega, force, torque, r
                 touching, f_x, f_y, t_lo, t_hi, s_x, s_y = pair_law(
                     dx, dy, vel[lo, 0] - vel[hi, 0], vel[lo, 1] - vel[hi, 1], omega[lo], omega[hi],
                     radius[lo], radius[hi], mass[lo], mass[hi], sign * spring[p, s, 0], sign * spring[p, s, 1],
-                    kn, kt, gamma_n, gamma_t, mu, lever, dt, True)
+                    kn, kt, damp_n, damp_t, mu, lever, damping, dt, True)
                 spring[p, s, 0] = sign * s_x
                 spring[p, s, 1] = sign * s_y
                 pair_force[p, s, 0] = sign * f_x

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..contact_law import LEVER_LAMMPS, spring_from_force
 from ..errors import JamstressError, fail
 from ..h5 import atomic_h5, open_jamstress
 from ..model import HertzMindlin
@@ -128,7 +129,7 @@ class LammpsCompressor:
 
     def _pair(self) -> None:
         m = self.model.with_mu(self.mu)
-        self.lmp.commands_list([m.lammps_pair_style(), "pair_coeff * *"])
+        self.lmp.commands_list(m.lammps_pair_commands())
 
     def _define(self) -> None:
         """Everything a restart file does not keep: integrator, deform, halt, computes, neighbor settings."""
@@ -277,20 +278,27 @@ class LammpsCompressor:
                        masses=self.masses, ids=self.ids, contacts=contacts, density=self.meta["density"],
                        metadata=dict(self.meta["metadata"]))
 
-    def _sliding_and_due(self) -> tuple[int, bool]:
+    def _sliding_and_due(self) -> tuple[int | None, bool]:
         """Contacts whose tangential force is at the Coulomb bound (|F_t| ≥ μ|F_n|(1 − 1e-9)), summed over
-        ranks, and whether rank 0's clock says a checkpoint is due (one reduction: every rank agrees)."""
+        ranks, and whether rank 0's clock says a checkpoint is due (one reduction: every rank agrees).
+
+        None under pair granular: its ``single()``, which ``compute pair/local`` calls, rewrites the history of
+        every sliding contact from the current (full-step) velocities (measured with LAMMPS 2025.7.22: the
+        trajectory left the numba engine's at 2e-6 in the cycle after the first count), so LAMMPS' own
+        diagnostic would change the run it measures."""
         from lammps import LMP_SIZE_ROWS, LMP_STYLE_LOCAL, LMP_TYPE_ARRAY
 
         count = 0
-        if self.mu > 0.0 and self.lmp.extract_compute("pl", LMP_STYLE_LOCAL, LMP_SIZE_ROWS):
+        if self.model.damping != "viscoelastic":
+            count = None
+        elif self.mu > 0.0 and self.lmp.extract_compute("pl", LMP_STYLE_LOCAL, LMP_SIZE_ROWS):
             a = np.asarray(self.lmp.numpy.extract_compute("pl", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY))
             fn = np.abs(a[:, 1] * a[:, 0])
             count = int(np.sum((fn > 0) & (a[:, 4] >= self.mu * fn * (1 - 1e-9))))
         due = (self.rank == 0 and self.checkpoint is not None and
                time.perf_counter() - self._t_saved >= self.checkpoint_interval)
-        total, due_anywhere = self._allreduce_sum(float(count), float(due))
-        return int(round(total)), due_anywhere > 0
+        total, due_anywhere = self._allreduce_sum(float(count or 0), float(due))
+        return (None if count is None else int(round(total))), due_anywhere > 0
 
     def _record(self, steps: int, converged: bool) -> dict:
         s = self._snapshot()
@@ -307,7 +315,7 @@ class LammpsCompressor:
                                                                                (s["box"][0] * s["box"][1])),
                "pressure": c["pressure"], "z": c["z"], "z_mechanical": c["z_mechanical"],
                "rattler_fraction": c["rattler_fraction"],
-               "sliding_fraction": sliding / c["contacts"] if c["contacts"] else 0.0,
+               "sliding_fraction": (math.nan if sliding is None else sliding / c["contacts"] if c["contacts"] else 0.0),
                "kinetic_energy": float(0.5 * np.sum(self.masses * np.sum(s["v"]**2, axis=1)) +
                                        0.5 * np.sum(inertia * s["w"]**2)),
                "max_force": float(np.sqrt(np.sum(s["f"]**2, axis=1).max())), "max_torque": float(np.abs(s["t"]).max()),
@@ -455,7 +463,8 @@ class LammpsCompressor:
         return sim.packing
 
     def _springs(self, pairs: np.ndarray, s: dict, model: HertzMindlin) -> Contacts:
-        """ξ = −(F_t/√(δR*) + m_eff γ_t v_t,rel)/k_t of each touching pair, seen from the lower index."""
+        """The spring ξ of each touching pair from its tangential force (``contact_law.spring_from_force``), seen
+        from the lower index."""
         a, b = pairs[:, 0].astype(np.int64) - 1, pairs[:, 1].astype(np.int64) - 1
         ft = pairs[:, 2:4]
         x, v, w, r, m = s["x"], s["v"], s["w"], self.radii, self.masses
@@ -463,17 +472,13 @@ class LammpsCompressor:
         d -= s["box"] * np.round(d / s["box"])
         dist = np.hypot(d[:, 0], d[:, 1])
         touch = dist < r[a] + r[b]
-        a, b, ft, d, dist = a[touch], b[touch], ft[touch], d[touch], dist[touch]
-        vr = v[a] - v[b]
-        vn = (np.sum(vr * d, axis=1) / dist**2)[:, None] * d
-        wr = (r[a] * w[a] + r[b] * w[b]) / dist
-        vtr = vr - vn + np.stack([d[:, 1] * wr, -d[:, 0] * wr], axis=1)
-        delta = r[a] + r[b] - dist
-        root = np.sqrt(delta * r[a] * r[b] / (r[a] + r[b]))
-        meff = m[a] * m[b] / (m[a] + m[b])
-        xi = -(ft / root[:, None] + (meff * model.effective_gamma_t)[:, None] * vtr) / model.effective_kt
+        a, b, ft, d = a[touch], b[touch], ft[touch], d[touch]
+        damp_n, damp_t, damping = model.kernel_damping()
         if model.mu == 0.0:
-            xi[:] = 0.0
+            xi = np.zeros((len(a), 2))
+        else:
+            xi = spring_from_force(d, v[a] - v[b], w[a], w[b], r[a], r[b], m[a], m[b], ft, model.kn,
+                                   model.effective_kt, damp_n, damp_t, LEVER_LAMMPS, damping)
         sign = np.where(a < b, 1.0, -1.0)[:, None]
         i, j = np.minimum(a, b), np.maximum(a, b)
         order = np.lexsort((j, i))

@@ -120,7 +120,7 @@ def _contacts_from_pairs(frame: DumpFrame, pair_columns, ids, positions, radii, 
 
 def _reconstruct_springs(model: HertzMindlin, i, j, force, positions, velocities, omegas, radii, masses, box, periodic):
     """Springs ξ (seen from i) of the contacts (i, j) from their forces: ``contact_law.spring_from_force``
-    with the model's k_t, γ_t and lever arms; zeros without friction."""
+    with the model's stiffnesses, damping and lever arms; zeros without friction."""
     kt = model.effective_kt
     if model.mu == 0 or kt == 0 or len(i) == 0:
         return np.zeros((len(i), 2))
@@ -128,7 +128,8 @@ def _reconstruct_springs(model: HertzMindlin, i, j, force, positions, velocities
     if periodic:
         d = minimum_image(d, box)
     return spring_from_force(d, velocities[i] - velocities[j], omegas[i], omegas[j], radii[i], radii[j], masses[i],
-                             masses[j], force, kt, model.effective_gamma_t, model.lever_arm_code)
+                             masses[j], force, model.kn, kt, *model.kernel_damping()[:2], model.lever_arm_code,
+                             model.kernel_damping()[2])
 
 
 def _atoms_state(frame: DumpFrame):

@@ -83,14 +83,14 @@ def lammps_input_snippet(packing: Packing, model: HertzMindlin, dt: float, *, da
         raise JamstressError(f"dt = {dt!r}: the time step must be a positive number")
     mass_file = str(mass_file_for(data_file)) if mass_file is None else mass_file
     skin = 0.3 * float(packing.radii.min()) if skin is None else float(skin)
-    lines = ["# written by jamstress: continue this packing in LAMMPS (gran/hertz/history, 2D disks)",
+    lines = ["# written by jamstress: continue this packing in LAMMPS (2D disks)",
              "units lj", "atom_style sphere", "dimension 2",
              "boundary p p p" if packing.periodic else "boundary f f p",
              "comm_modify vel yes", "atom_modify map yes  # needed by the atomfile variable",
              f"read_data {data_file}",
              f"variable jsmass atomfile {mass_file}", "set group all mass v_jsmass  # exact per-atom masses",
              f"neighbor {_f(skin)} bin", "neigh_modify delay 0 every 1 check yes",
-             model.lammps_pair_style(), "pair_coeff * *"]
+             *model.lammps_pair_commands()]
     if packing.convention == "disk":
         lines.append("fix 1 all nve/sphere disc  # I = 1/2 m r^2")
     else:
