@@ -1,5 +1,6 @@
 """The command line: a small compress run end to end, config validation, one-line errors."""
 
+import pytest
 from typer.testing import CliRunner
 
 import jamstress as js
@@ -62,6 +63,20 @@ def test_reproduce_with_an_unknown_backend_is_one_line_and_runs_nothing(tmp_path
     assert result.exit_code == 2
     assert result.output.count("\n") == 1 and "backend = 'gpu'" in result.output
     assert not (tmp_path / "r" / "runs" / "manifest.json").exists()
+
+
+@pytest.mark.parametrize("args, error", [
+    (["--preset", "huge"], "error: preset = 'huge': expected one of quick, paper, scaling"),
+    (["--backend", "gpu"], "error: backend = 'gpu'"),
+    (["--damping", "coeff_restitution"], "error: model.restitution = None"),
+    (["--restitution", "0.3"], "error: model.restitution = 0.3: only the restitution damping"),
+])
+def test_reproduce_argument_errors_come_before_any_output_and_name_every_choice(tmp_path, args, error):
+    """Without --quiet as well: the one error line is all the command prints (no "starting workers…" first)."""
+    result = runner.invoke(app, ["reproduce", "--out", str(tmp_path / "r"), *args])
+    assert result.exit_code == 2
+    assert result.output.count("\n") == 1 and result.output.startswith(error), result.output
+    assert not (tmp_path / "r").exists()
 
 
 def test_reproduce_mu_reaches_the_model_spec_and_a_bad_value_is_one_line(tmp_path):

@@ -80,11 +80,15 @@ def test_agitation_kicks_only_before_jamming():
     kicked = []
 
     class Recording:  # the protocol's random generator, noting the cycle of every kick
-        def standard_normal(self, shape, rng=runner.rng):
-            kicked.append(runner.cycle)
-            return rng.standard_normal(shape)
+        def __init__(self, rng):
+            self.rng = rng
+            self.bit_generator = rng.bit_generator  # its state goes into checkpoints and the cycle mark
 
-    runner.rng = Recording()
+        def standard_normal(self, shape):
+            kicked.append(runner.cycle)
+            return self.rng.standard_normal(shape)
+
+    runner.rng = Recording(runner.rng)
     res = runner.run()
     log = res.log
     k = int(np.argmax(log["jammed"]))

@@ -13,7 +13,8 @@ from typing import Optional
 
 import typer
 
-from .errors import JamstressError
+from . import interrupts
+from .errors import JamstressError, fail
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Protocol-controlled DEM compression of frictional disks and their stress correlations.")
@@ -38,6 +39,13 @@ def user_errors(fn):
         except JamstressError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(2) from None
+        except interrupts.Interrupted as exc:
+            saved = f"checkpoint {exc.checkpoint}" if exc.checkpoint is not None else exc.detail
+            resume = _command_line()
+            if fn.__name__ == "compress" and "--resume" not in sys.argv:
+                resume += " --resume"
+            typer.echo(f"interrupted by {exc.name}: {saved}; resume with: {resume}", err=True)
+            raise typer.Exit(exc.exit_status) from None
 
     return wrapper
 
@@ -108,6 +116,10 @@ def compress(
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance on every |F|, |τ| [1e-7, paper]"),
     mu: Optional[float] = typer.Option(None, help="friction coefficient [0.5]"),
+    damping: Optional[str] = typer.Option(None, help="viscoelastic (gran/hertz/history) | coeff_restitution "
+                                          "(pair granular; needs --restitution) [viscoelastic]; docs/damping.md"),
+    restitution: Optional[float] = typer.Option(None, help="coefficient of restitution e of damping "
+                                                "coeff_restitution"),
     viscous_damping: Optional[float] = typer.Option(None, help="velocity damping rate γ, v × e^(−γ dt) per step [0: pure NVE, paper]"),
     config: Optional[Path] = typer.Option(None, help="TOML run file (tables packing, model, compress)"),
     checkpoint: Optional[Path] = typer.Option(None, help="checkpoint file [<out>.ckpt.h5]"),
@@ -121,11 +133,11 @@ def compress(
     """Prepare a jammed packing: random dilute start, compress/relax cycles to the target pressure."""
     from . import Packing
     from .config import RunConfig, load_run_config, one_line
-    from .errors import fail
     from .protocols import Compressor
 
     overrides = {"packing": {k: v for k, v in dict(n=n, seed=seed, packing_fraction=packing_fraction).items() if v is not None},
-                 "model": {k: v for k, v in dict(mu=mu, lever_arm=lever_arm).items() if v is not None},
+                 "model": {k: v for k, v in dict(mu=mu, lever_arm=lever_arm, damping=damping,
+                                                 restitution=restitution).items() if v is not None},
                  "compress": {k: v for k, v in dict(protocol=protocol, target_pressure=target_pressure,
                                                     strain_step=strain_step, force_tol=force_tol,
                                                     viscous_damping=viscous_damping).items() if v is not None}}
@@ -163,19 +175,21 @@ def compress(
         ckpt.unlink(missing_ok=True)
         _summary_line(out, result.summary)
         return
-    with CompressProgress(quiet) as progress:
-        if resume:
-            if not ckpt.exists():
-                raise JamstressError(f"{ckpt}: no checkpoint to resume from")
-            runner = Compressor.resume(ckpt, checkpoint_interval=cfg.checkpoint_interval, progress=progress)
-        else:
-            p = Packing.random(n=cfg.packing.n, packing_fraction=cfg.packing.packing_fraction, seed=cfg.packing.seed,
-                               radii=cfg.packing.radii, fractions=cfg.packing.fractions)
-            runner = Compressor(p, cfg.model.build(), cfg.compress, checkpoint=ckpt,
-                                checkpoint_interval=cfg.checkpoint_interval, progress=progress)
-        result = runner.run()
-    result.save(out)
-    ckpt.unlink(missing_ok=True)
+    with interrupts.deferred():  # the run stops at a safe point on SIGINT / SIGTERM (interrupts.py)
+        with CompressProgress(quiet) as progress:
+            if resume:
+                if not ckpt.exists():
+                    raise JamstressError(f"{ckpt}: no checkpoint to resume from")
+                runner = Compressor.resume(ckpt, checkpoint_interval=cfg.checkpoint_interval, progress=progress)
+            else:
+                p = Packing.random(n=cfg.packing.n, packing_fraction=cfg.packing.packing_fraction,
+                                   seed=cfg.packing.seed, radii=cfg.packing.radii, fractions=cfg.packing.fractions)
+                runner = Compressor(p, cfg.model.build(), cfg.compress, checkpoint=ckpt,
+                                    checkpoint_interval=cfg.checkpoint_interval, progress=progress)
+            result = runner.run()
+        result.save(out)
+        ckpt.unlink(missing_ok=True)
+        interrupts.consume()  # a signal that came after the last cycle: the work is done and saved
     _summary_line(out, result.summary)
 
 
@@ -281,6 +295,10 @@ def reproduce(
     mu: Optional[float] = typer.Option(None, help="friction coefficient μ [preset]"),
     kn: Optional[float] = typer.Option(None, help="Hertz normal stiffness (LAMMPS Kn) [preset]"),
     gamma_n: Optional[float] = typer.Option(None, help="normal damping (LAMMPS gamma_n) [preset]"),
+    damping: Optional[str] = typer.Option(None, help="viscoelastic | coeff_restitution (needs --restitution) "
+                                          "[preset]; docs/damping.md"),
+    restitution: Optional[float] = typer.Option(None, help="coefficient of restitution e of damping "
+                                                "coeff_restitution"),
     dt: Optional[float] = typer.Option(None, help="MD time step [preset]"),
     master_seed: int = typer.Option(1, help="seed from which every sample's seed is derived"),
     workers: Optional[int] = typer.Option(None, help="samples run at once [all cores]"),
@@ -299,22 +317,33 @@ def reproduce(
 ):
     """The paper's result in one command: both protocols, analysis, figures 1–6 and a report.
     ``--preset scaling``: the scaling campaign (jamstress.scaling), one worker unless --workers, records per sample."""
+    from .reproduce import PRESETS, preset_parameters, specs_from
     from .reproduce import reproduce as run
 
+    presets = (*PRESETS, "scaling")
+    if preset not in presets:
+        raise fail("preset", preset, f"expected one of {', '.join(presets)}")
     if preset == "scaling":
         from .scaling import reproduce_scaling
 
         reproduce_scaling(out, records=records, cell=cell, protocol=protocol, sample_range=sample_range,
                           samples=samples, commit=commit, record_only=record_only, rerecord_samples=rerecord,
                           quiet=quiet,
-                          overrides={"n": n, "mu": mu, "kn": kn, "gamma_n": gamma_n, "dt": dt, "workers": workers,
+                          overrides={"n": n, "mu": mu, "kn": kn, "gamma_n": gamma_n, "damping": damping,
+                                     "restitution": restitution, "dt": dt, "workers": workers,
                                      "scheduler": scheduler, "backend": None if backend == "numba" else backend,
                                      "master_seed": None if master_seed == 1 else master_seed})
         return
+    # every value checked before any work or output (a bad one is a one-line error)
+    from . import backends
+
+    backends.get(backend)
+    specs_from(preset_parameters(preset, samples=samples, n=n, mu=mu, kn=kn, gamma_n=gamma_n, damping=damping,
+                                 restitution=restitution, dt=dt), master_seed)
     with EnsembleProgress(quiet) as progress:
         results = run(out, preset, master_seed=master_seed, workers=workers, scheduler=scheduler, backend=backend,
                       command=_command_line(), progress=progress, samples=samples, n=n, mu=mu, kn=kn,
-                      gamma_n=gamma_n, dt=dt)
+                      gamma_n=gamma_n, damping=damping, restitution=restitution, dt=dt)
     effect = results["effect"]
     typer.echo(f"{out / 'index.html'}")
     if effect is not None:

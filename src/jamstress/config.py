@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
+import typing
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_serializer, model_validator
 
 from .errors import JamstressError, fail
 from .model import HertzMindlin
@@ -23,20 +25,30 @@ class PackingConfig(BaseModel):
     fractions: tuple[float, float] = (0.5, 0.5)
 
 
-class ModelConfig(BaseModel):
-    """HertzMindlin parameters (LAMMPS gran/hertz/history meaning)."""
+class _ModelConfigBase(BaseModel):
+    """HertzMindlin's fields as a pydantic model: its types and defaults, its validation (``build``)."""
 
     model_config = ConfigDict(extra="forbid")
-    kn: float = Field(2e5, gt=0)
-    kt: float | None = Field(None, ge=0)
-    gamma_n: float = Field(5000.0, ge=0)
-    gamma_t: float | None = Field(None, ge=0)
-    mu: float = Field(0.5, ge=0)
-    tangential_damping: bool = True
-    lever_arm: str = "seed"
 
     def build(self) -> HertzMindlin:
-        return HertzMindlin(**self.model_dump())
+        return HertzMindlin(**dict(self))
+
+    @model_validator(mode="after")
+    def _valid(self):
+        self.build()  # HertzMindlin's own checks: a one-line JamstressError naming the field
+        return self
+
+    @model_serializer(mode="wrap")
+    def _as_model_dict(self, handler):
+        """The keys of ``HertzMindlin.to_dict``: a viscoelastic model has no restitution keys (older records)."""
+        return {k: v for k, v in handler(self).items() if k in self.build().to_dict()}
+
+
+# one schema: the fields, types and defaults are HertzMindlin's (model.py), nothing is restated here
+ModelConfig = create_model(
+    "ModelConfig", __base__=_ModelConfigBase, __module__=__name__,
+    **{f.name: (typing.get_type_hints(HertzMindlin)[f.name], f.default) for f in dataclasses.fields(HertzMindlin)})
+ModelConfig.__doc__ = "HertzMindlin parameters ([model] of a run file), with HertzMindlin's meaning and checks."
 
 
 class RunConfig(BaseModel):
@@ -54,8 +66,12 @@ class RunConfig(BaseModel):
 def one_line(exc: ValidationError, source: str = "") -> JamstressError:
     """The first pydantic error as ``source: key = value: message``."""
     err = exc.errors()[0]
-    key = ".".join(str(x) for x in err["loc"]) or "config"
-    e = fail(key, err.get("input"), err["msg"])
+    key = ".".join(str(x) for x in err["loc"])
+    own = err.get("ctx", {}).get("error")
+    if isinstance(own, JamstressError):  # a model's own check (HertzMindlin): it names its field already
+        e = JamstressError(f"{key}.{own}" if key else str(own))
+    else:
+        e = fail(key or "config", err.get("input"), err["msg"])
     return JamstressError(f"{source}: {e}") if source else e
 
 

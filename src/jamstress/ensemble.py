@@ -26,6 +26,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import signal
 import time
 import warnings
 from pathlib import Path
@@ -34,7 +35,7 @@ from typing import Callable
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from . import backends
+from . import backends, interrupts
 from ._version import __version__
 from .analysis import _git_commit
 from .config import ModelConfig, PackingConfig, one_line
@@ -245,6 +246,15 @@ class Manifest:
         return [self.outdir / s["file"] for s in done]
 
 
+INTERRUPTED = "interrupted"  # pool.result's error for a sample stopped by a signal: pending again, no attempt used
+
+
+def _worker_signals() -> None:
+    """A local worker ignores SIGINT (the driver passes signals on as SIGTERM) and records SIGTERM while idle."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    interrupts.record_only((signal.SIGTERM,))
+
+
 class _LocalPool:
     """concurrent.futures process pool (spawned workers), rebuilt if a worker dies."""
 
@@ -256,7 +266,18 @@ class _LocalPool:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+        self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                        initializer=_worker_signals)
+
+    def interrupt(self, futures) -> None:
+        """Pass the driver's signal on to the workers as SIGTERM (their own SIGINT is ignored, so that a terminal's
+        Ctrl-C, which reaches the whole process group, is acted on once, by the driver); each running sample
+        writes its checkpoint and ends with ``Interrupted``."""
+        for process in list(getattr(self.pool, "_processes", {}).values()):
+            try:
+                os.kill(process.pid, signal.SIGTERM)
+            except (ProcessLookupError, AttributeError):
+                pass
 
     def submit(self, task: dict, key: str):
         return self.pool.submit(run_sample, task)
@@ -272,6 +293,8 @@ class _LocalPool:
 
         try:
             return future.result(), None
+        except interrupts.Interrupted:
+            return None, INTERRUPTED
         except BrokenProcessPool:
             self.pool.shutdown(wait=False, cancel_futures=True)
             self._start()
@@ -305,6 +328,11 @@ class _DaskPool:
     def submit(self, task: dict, key: str):
         return self.client.submit(run_sample, task, key=f"jamstress-{key}-{time.time_ns()}", pure=False)
 
+    def interrupt(self, futures) -> None:
+        """Dask workers are not ours to signal: the running samples are cancelled and resume from their last
+        periodic checkpoint."""
+        self.client.cancel(list(futures))
+
     def wait_any(self, futures, timeout: float):
         from dask.distributed import wait
         from dask.distributed.client import FIRST_COMPLETED
@@ -318,7 +346,11 @@ class _DaskPool:
     def result(self, future):
         try:
             return future.result(), None
+        except interrupts.Interrupted:
+            return None, INTERRUPTED
         except Exception as exc:  # noqa: BLE001 - reported in the manifest, retried
+            if type(exc).__name__ == "CancelledError":
+                return None, INTERRUPTED
             return None, f"{type(exc).__name__}: {exc}"
 
     def close(self):
@@ -335,7 +367,7 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     workers   : parallel samples (default: the machine's cores)
     scheduler : None (local process pool), "local" (Dask LocalCluster) or a Dask scheduler address
     retries   : attempts after a failure before a sample is marked "failed" (this run)
-    progress  : called about once a second with {"done", "total", "failed", "running": [...], "eta_s",
+    progress  : called about four times a second with {"done", "total", "failed", "running": [...], "eta_s",
                 "eta_is_lower_bound"}; "done" and "total" count the samples this call covers (``first`` on, not in
                 ``skip``); the ETA is a lower bound while a running sample is past the typical wall time
     backend   : a name of ``jamstress.backends``: with the capability "batching" ("cuda") all pending samples
@@ -381,47 +413,20 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     durations = [s["summary"]["wall_time_s"] for s in manifest.samples(status="done") if "summary" in s]
     prior = [] if typical_wall_s is None else [float(typical_wall_s)]
     warned: set = set()
-    try:
-        while queue or running:
-            while queue and len(running) < workers:
-                entry = queue.pop(0)
-                task = {"spec": by_protocol[entry["protocol"]].model_dump(mode="json"), "index": entry["index"],
-                        "outdir": str(outdir), "backend": backend}
-                key = sample_key(entry["protocol"], entry["index"])
-                running[pool.submit(task, key)] = entry
-                entry["status"] = "running"
-                manifest.save()
-            for future in pool.wait_any(list(running), timeout=1.0):
-                if future not in running:  # lost with a dead worker below
-                    continue
-                entry = running.pop(future)
-                summary, error = pool.result(future)
-                entry["attempts"] += 1
-                if error is None:
-                    entry.update(status="done", summary=summary)
-                    durations.append(summary["wall_time_s"])
-                    _pass_on_warnings(summary, sample_key(entry["protocol"], entry["index"]), warned)
-                else:
-                    entry.setdefault("errors", []).append(error)
-                    entry["status"] = "pending" if entry["attempts"] <= retries else "failed"
-                    if entry["status"] == "pending":
-                        queue.insert(0, entry)
-                manifest.save()
-                if error == "a worker process died":  # the pool was rebuilt: every other running sample was lost too
-                    for other in list(running):
-                        lost = running.pop(other)
-                        lost["status"] = "pending"
-                        queue.insert(0, lost)
-                    manifest.save()
-            if progress is not None:
-                progress(_progress_state(manifest, outdir, scope, running.values(), queue, durations or prior,
-                                         workers))
-    finally:
-        pool.close()
-        for entry in manifest.data["samples"].values():
-            if entry["status"] == "running":
-                entry["status"] = "pending"
-        manifest.save()
+    # SIGINT / SIGTERM (interrupts.py): no new sample; the running ones write their checkpoints and end
+    with interrupts.deferred():
+        try:
+            _drive(pool, queue, running, manifest, by_protocol, outdir, backend, workers, retries, durations, prior,
+                   warned, scope, progress)
+        finally:
+            pool.close()
+            for entry in manifest.data["samples"].values():
+                if entry["status"] == "running":
+                    entry["status"] = "pending"
+            manifest.save()
+        stopping = interrupts.consume()
+    if stopping is not None:
+        raise interrupts.Interrupted(stopping, None, f"the running samples of {outdir} wrote their checkpoints")
     failed = manifest.samples(status="failed")
     if failed:
         worst = failed[0]
@@ -429,6 +434,56 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
                              f"{sample_key(worst['protocol'], worst['index'])}: {worst['errors'][-1]}; "
                              f"rerun the command to retry them")
     return manifest
+
+
+def _drive(pool, queue, running, manifest, by_protocol, outdir, backend, workers, retries, durations, prior, warned,
+           scope, progress) -> None:
+    """Keep ``workers`` samples running until the queue is empty; on a pending signal submit nothing more and
+    pass it on to the running samples, which checkpoint and end (their entries go back to pending)."""
+    stopping = False
+    while queue or running:
+        if interrupts.pending() is not None and not stopping:
+            stopping = True
+            queue.clear()
+            pool.interrupt(list(running))
+        while queue and len(running) < workers:
+            entry = queue.pop(0)
+            task = {"spec": by_protocol[entry["protocol"]].model_dump(mode="json"), "index": entry["index"],
+                    "outdir": str(outdir), "backend": backend}
+            key = sample_key(entry["protocol"], entry["index"])
+            running[pool.submit(task, key)] = entry
+            entry["status"] = "running"
+            manifest.save()
+        for future in pool.wait_any(list(running), timeout=0.25):  # a signal is acted on within 0.25 s
+            if future not in running:  # lost with a dead worker below
+                continue
+            entry = running.pop(future)
+            summary, error = pool.result(future)
+            if error == INTERRUPTED:
+                entry["status"] = "pending"
+                manifest.save()
+                continue
+            entry["attempts"] += 1
+            if error is None:
+                entry.update(status="done", summary=summary)
+                durations.append(summary["wall_time_s"])
+                _pass_on_warnings(summary, sample_key(entry["protocol"], entry["index"]), warned)
+            else:
+                entry.setdefault("errors", []).append(error)
+                entry["status"] = "pending" if entry["attempts"] <= retries else "failed"
+                if entry["status"] == "pending" and not stopping:
+                    queue.insert(0, entry)
+            manifest.save()
+            if error == "a worker process died":  # the pool was rebuilt: every other running sample was lost too
+                for other in list(running):
+                    lost = running.pop(other)
+                    lost["status"] = "pending"
+                    if not stopping:
+                        queue.insert(0, lost)
+                manifest.save()
+        if progress is not None:
+            progress(_progress_state(manifest, outdir, scope, running.values(), queue, durations or prior,
+                                     workers))
 
 
 def _pass_on_warnings(summary: dict, key: str, warned: set) -> None:

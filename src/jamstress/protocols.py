@@ -42,7 +42,7 @@ from typing import Callable, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from . import backends
+from . import backends, interrupts
 from .errors import JamstressError, fail
 from .h5 import atomic_h5, open_jamstress, write_packing_group
 from .model import HertzMindlin
@@ -50,6 +50,9 @@ from .packing import Packing
 from .simulation import Simulation
 
 PROTOCOLS = ("frictional", "frictionless-until-jamming", "agitated")
+# a relaxation runs in chunks of about this many particle-steps (≈ 0.2 s at 2e7 particle-steps/s), so that a
+# SIGINT or SIGTERM is honoured within a chunk; chunking keeps every bit (the kernels carry their whole state)
+RELAX_CHUNK_PARTICLE_STEPS = 4_000_000
 LOG_FIELDS = ("cycle", "md_steps", "packing_fraction", "pressure", "z", "z_mechanical", "rattler_fraction",
               "sliding_fraction", "kinetic_energy", "max_force", "max_torque", "converged", "jammed")
 
@@ -191,6 +194,10 @@ def progress_row(compressor, row: dict, elapsed: float) -> dict:
             "phase": compressor.phase, "settle_iterations": compressor.settle_iterations}
 
 
+class _StopRequested(Exception):
+    """A signal is pending (interrupts.pending): the cycle in progress stops at the next safe point."""
+
+
 class Compressor:
     """Runs one protocol cycle by cycle, with checkpoints; ``compress`` is the one-call form."""
 
@@ -261,13 +268,50 @@ class Compressor:
         self.log = log
         return self
 
+    # ------------------------------------------------------------------ interruption (interrupts.py)
+    def _mark(self) -> None:
+        """Remember the state now (at a cycle's end) in memory: an interrupted cycle goes back to it."""
+        sim = self.sim
+        self._marked = ({k: np.array(v, copy=True) for k, v in sim.checkpoint_arrays().items()},
+                        dict(sim.checkpoint_attributes()), sim.sparse_steps, sim.model,
+                        {"cycle": self.cycle, "phase": self.phase, "jammed": self.jammed, "jamming": dict(self.jamming),
+                         "settle_iterations": self.settle_iterations, "rng": self.rng.bit_generator.state},
+                        {name: len(values) for name, values in self.log.items()})
+
+    def _back_to_mark(self) -> None:
+        arrays, attributes, sparse_steps, model, state, lengths = self._marked
+        self.sim.set_model(model)
+        self.sim.restore_checkpoint(arrays, attributes)
+        self.sim.sparse_steps = sparse_steps
+        self.cycle, self.phase, self.jammed = state["cycle"], state["phase"], state["jammed"]
+        self.jamming, self.settle_iterations = dict(state["jamming"]), state["settle_iterations"]
+        self.rng.bit_generator.state = state["rng"]
+        for name, n in lengths.items():
+            del self.log[name][n:]
+
+    def _stop_if_asked(self) -> None:
+        if interrupts.pending() is not None:
+            raise _StopRequested
+
     # ------------------------------------------------------------------ the cycles
     def _relax(self, cap: int | None = None) -> tuple[int, bool]:
+        """Relax for at most ``cap`` MD steps (the settings' max_relax_steps) until every |F|, |τ| < force_tol.
+        Runs in chunks (RELAX_CHUNK_PARTICLE_STEPS): the same bits as one call, and a signal stops it there."""
         s = self.settings
-        steps = self.sim.run(cap or s.max_relax_steps, force_tol=s.force_tol)
-        converged = bool(np.abs(self.sim.torques).max() < s.force_tol and
-                         np.sum(self.sim.forces**2, axis=1).max() < s.force_tol**2)
-        return steps, converged
+        tol = s.force_tol
+        left = cap or s.max_relax_steps
+        chunk = max(1000, RELAX_CHUNK_PARTICLE_STEPS // len(self.sim.engine_state.radii))
+        steps = 0
+        while True:
+            asked = min(left, chunk)
+            done = self.sim.run(asked, force_tol=tol)
+            steps += done
+            left -= done
+            converged = bool(np.abs(self.sim.torques).max() < tol and
+                             np.sum(self.sim.forces**2, axis=1).max() < tol * tol)
+            if converged or left == 0:
+                return steps, converged
+            self._stop_if_asked()
 
     def _record(self, steps: int, converged: bool) -> dict:
         sim = self.sim
@@ -359,19 +403,39 @@ class Compressor:
 
     def run(self, stop_after_cycles: int | None = None) -> CompressionResult | None:
         """Cycle until the target pressure (then settle). With ``stop_after_cycles``, stop after that many
-        cycles of this call, write the checkpoint (if one is set) and return None; ``run`` again continues."""
+        cycles of this call, write the checkpoint (if one is set) and return None; ``run`` again continues.
+
+        SIGINT or SIGTERM (in the main thread) stops the cycle in progress within a relaxation chunk: the state
+        goes back to the end of the last finished cycle, the checkpoint (if one is set) is written from it, and
+        ``interrupts.Interrupted`` (a KeyboardInterrupt) is raised; resuming, or ``run`` again, redoes that
+        cycle and gives the bits of an uninterrupted run."""
+        with interrupts.deferred():
+            try:
+                return self._run(stop_after_cycles)
+            except _StopRequested:
+                signum = interrupts.consume()
+                self.elapsed += time.perf_counter() - self._t_start
+                self._back_to_mark()  # the unfinished cycle is redone on resume: bit for bit
+                if self.checkpoint is not None:
+                    self.save_checkpoint()
+                raise interrupts.Interrupted(signum, self.checkpoint) from None
+
+    def _run(self, stop_after_cycles: int | None) -> CompressionResult | None:
         s = self.settings
         self._t_start = time.perf_counter()  # wall time since then is not yet in self.elapsed
         done_here = 0
+        self._mark()
         while self.phase != "done":
             while self.phase == "compress":
                 if self.cycle >= s.max_cycles:
                     raise JamstressError(f"max_cycles = {s.max_cycles}: reached before the target pressure "
                                          f"(P = {self.log['pressure'][-1]:.4g}); raise max_cycles or check the model")
+                self._stop_if_asked()
                 row = self._cycle()
                 done_here += 1
                 if row["pressure"] >= s.target_pressure:
                     self.phase = "settle"
+                self._mark()
                 self._report(row)
                 now = time.perf_counter()
                 if self.checkpoint is not None and now - self._t_start >= self.checkpoint_interval:

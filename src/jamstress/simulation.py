@@ -7,7 +7,7 @@ import math
 import numba
 import numpy as np
 
-from . import backends, engine, h5
+from . import backends, engine, h5, interrupts
 from .errors import JamstressError, fail
 from .model import HertzMindlin
 from .neighbors import spatial_order
@@ -229,9 +229,10 @@ class Simulation:
         offload = backends.load(self.backend)  # None: the CPU engine below; else imported on first use
         if offload is not None:
             return offload.run_simulation(self, n_steps, force_tol)
-        done, rebuilds, sparse, pairs = engine.run_steps(
-            self._state, self._law, n_steps, force_tol, self.skin, self.r_max, self._parallel, self._keep,
-            self.viscous_damping > 0, self.active_window)
+        with interrupts.around_kernels():  # a signal now is handled after the kernel returned (interrupts.py)
+            done, rebuilds, sparse, pairs = engine.run_steps(
+                self._state, self._law, n_steps, force_tol, self.skin, self.r_max, self._parallel, self._keep,
+                self.viscous_damping > 0, self.active_window)
         self._state = self._state._replace(pairs=pairs)
         self.step += done
         self.rebuilds += rebuilds

@@ -1,0 +1,145 @@
+"""SIGINT and SIGTERM: a clean stop with a checkpoint, never a crash; the resumed run has the uninterrupted bits."""
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jamstress as js
+from jamstress import interrupts, protocols
+
+JAMSTRESS = str(Path(sys.executable).with_name("jamstress"))
+# a frictional run of about 10 s here: 64 disks, strain step 1e-3 to P = 20
+COMPRESS = ["--n", "64", "--phi0", "0.5", "--strain-step", "1e-3", "--force-tol", "1e-6", "--target-pressure", "20",
+            "--mu", "1", "--quiet"]
+ENSEMBLE = ["--n", "64", "--phi0", "0.5", "--strain-step", "3e-4", "--force-tol", "1e-6", "--target-pressure", "20",
+            "--max-relax-steps", "20000", "--samples", "2", "--workers", "1", "--checkpoint-every", "0.2", "--quiet"]
+
+
+def _signal_when(cmd, ready, sig, timeout=120.0):
+    """Start ``cmd``, send ``sig`` once ``ready()`` is true, return (exit status, stderr)."""
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not ready() and p.poll() is None and time.time() - t0 < timeout:
+        time.sleep(0.05)
+    assert p.poll() is None, f"the run ended before the signal: {p.communicate()}"
+    p.send_signal(sig)
+    out, err = p.communicate(timeout=timeout)
+    return p.returncode, err
+
+
+def _same_file(a: Path, b: Path):
+    pa, pb = js.Packing.load(a), js.Packing.load(b)
+    for name in ("positions", "velocities", "omegas"):
+        assert np.array_equal(getattr(pa, name), getattr(pb, name)), name
+    assert np.array_equal(pa.contacts.spring, pb.contacts.spring)
+    la, lb = js.read_compression_log(a), js.read_compression_log(b)
+    for name in la:
+        assert np.array_equal(la[name], lb[name], equal_nan=True), name
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    d = tmp_path_factory.mktemp("reference")
+    subprocess.run([JAMSTRESS, "compress", *COMPRESS, "--out", str(d / "p.h5")], check=True, capture_output=True)
+    subprocess.run([JAMSTRESS, "ensemble", *ENSEMBLE, "--out", str(d / "ens")], check=True, capture_output=True)
+    return d
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_to_compress_checkpoints_then_resume_gives_the_uninterrupted_bits(tmp_path, uninterrupted, sig):
+    out = tmp_path / "p.h5"
+    ckpt = Path(f"{out}.ckpt.h5")
+    cmd = [JAMSTRESS, "compress", *COMPRESS, "--checkpoint-every", "0.2", "--out", str(out)]
+    status, err = _signal_when(cmd, ckpt.exists, sig)
+    assert status == 128 + sig, err
+    assert f"interrupted by {sig.name}: checkpoint {ckpt}; resume with: jamstress compress" in err
+    assert err.rstrip().endswith("--resume") and "Traceback" not in err
+    assert ckpt.exists() and not out.exists()
+    subprocess.run(cmd + ["--resume"], check=True, capture_output=True)
+    _same_file(out, uninterrupted / "p.h5")
+    assert not ckpt.exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_to_ensemble_checkpoints_the_running_sample_then_rerun_gives_the_uninterrupted_bits(
+        tmp_path, uninterrupted, sig):
+    out = tmp_path / "ens"
+    ckpt = out / "frictional" / "sample_000.ckpt.h5"
+    cmd = [JAMSTRESS, "ensemble", *ENSEMBLE, "--out", str(out)]
+    status, err = _signal_when(cmd, ckpt.exists, sig)
+    assert status == 128 + sig, err
+    assert f"interrupted by {sig.name}" in err and "wrote their checkpoints" in err and "Traceback" not in err
+    assert ckpt.exists() and not (out / "frictional" / "sample_001.h5").exists()
+    subprocess.run(cmd, check=True, capture_output=True)
+    for k in (0, 1):
+        _same_file(out / "frictional" / f"sample_{k:03d}.h5", uninterrupted / "ens" / "frictional" / f"sample_{k:03d}.h5")
+
+
+def test_relaxation_chunks_keep_every_bit(monkeypatch):
+    """A relaxation in chunks of 1000 steps (the smallest) gives the bits of one call per relaxation."""
+    p = js.Packing.random(n=64, packing_fraction=0.5, seed=3)
+    settings = dict(strain_step=1e-3, force_tol=1e-6, target_pressure=20.0, max_relax_steps=50_000)
+    model = js.HertzMindlin(mu=1.0)
+    whole = js.compress(p, model, **settings)
+    monkeypatch.setattr(protocols, "RELAX_CHUNK_PARTICLE_STEPS", 1)
+    chunked = js.compress(p, model, **settings)
+    assert max(whole.log["md_steps"]) > 3000  # relaxations longer than a chunk
+    assert np.array_equal(whole.packing.positions, chunked.packing.positions)
+    for name in whole.log:
+        assert np.array_equal(whole.log[name], chunked.log[name]), name
+
+
+def test_interrupted_compressor_goes_back_to_its_last_cycle_and_run_again_continues(monkeypatch):
+    """A signal during a relaxation: Interrupted, the state of the last finished cycle, and ``run`` again gives
+    the uninterrupted result bit for bit (in-process, with a signal sent by a timer)."""
+    p = js.Packing.random(n=64, packing_fraction=0.5, seed=3)
+    settings = js.CompressSettings(strain_step=1e-3, force_tol=1e-6, target_pressure=20.0)
+    model = js.HertzMindlin(mu=1.0)
+    reference = js.Compressor(p, model, settings).run()
+    monkeypatch.setattr(protocols, "RELAX_CHUNK_PARTICLE_STEPS", 1)
+    runner = js.Compressor(p, model, settings)
+    sent = []
+
+    def progress(row):
+        if row["cycle"] == 40 and not sent:
+            sent.append(True)
+            signal.raise_signal(signal.SIGINT)  # recorded now, acted on at the next chunk or cycle
+
+    runner.progress = progress
+    with pytest.raises(interrupts.Interrupted) as stop:
+        runner.run()
+    assert stop.value.signum == signal.SIGINT and stop.value.exit_status == 130
+    assert runner.cycle == 40 and len(runner.log["pressure"]) == 40
+    runner.progress = None
+    result = runner.run()
+    assert np.array_equal(result.packing.positions, reference.packing.positions)
+    assert np.array_equal(result.log["pressure"], reference.log["pressure"])
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers given back
+
+
+def test_sigint_inside_a_numba_kernel_is_a_keyboard_interrupt_not_a_crash(tmp_path):
+    """The crash this module exists for: SIGINT while ``Simulation.run`` is inside its kernel (which returns a
+    NamedTuple) used to end the process with SIGSEGV; now it is an ordinary KeyboardInterrupt after the kernel."""
+    script = tmp_path / "run.py"
+    script.write_text(textwrap.dedent("""
+        import os, signal, threading, time
+        import jamstress as js
+        p = js.Packing.random(n=400, packing_fraction=0.5, seed=1)
+        sim = js.Simulation(p, js.HertzMindlin(), dt=2e-4)
+        sim.run(10)
+        threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+        try:
+            while True:
+                sim.run(200)
+        except KeyboardInterrupt:
+            print("KeyboardInterrupt at step", sim.step)
+    """))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, (done.returncode, done.stderr[-2000:])
+    assert "KeyboardInterrupt at step" in done.stdout
