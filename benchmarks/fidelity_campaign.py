@@ -1,0 +1,163 @@
+"""The fidelity campaign (issue 30): φ_J(μ) and the calibration scan on the paper's quasi-static rung.
+
+Cells are (N, rung, model); each runs both protocols (or one) with the ensemble machinery (resumable:
+rerun the same command to continue, finished samples are kept, running ones resume from their
+checkpoints) into ``runs/fidelity/<cell>``. ``record`` writes each finished sample's record, in the
+scaling records' per-sample format (``scaling.sample_record``: summary numbers, additive S_P / V_P
+contributions), into ``docs/fidelity.json`` under its cell, with the cell's full model and settings.
+
+    python benchmarks/fidelity_campaign.py run n200-paper-mu1-e0.3 --protocol frictional --samples 1
+    python benchmarks/fidelity_campaign.py record            # every finished sample of every cell
+    python benchmarks/fidelity_campaign.py queue n200-paper-mu0.5-e0.3 n200-paper-mu0.1-e0.3 --protocol frictional \
+        --samples 1 --commit                                  # cells one after another, recorded and committed
+    python benchmarks/fidelity_campaign.py list              # the cells and their commands
+
+Run it below interactive work, as README's scaling section says (setsid + autogroup + nice).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from jamstress import scaling
+from jamstress.ensemble import ensemble_spec, run_ensembles, sample_paths
+
+RECORDS = Path("docs/fidelity.json")
+RUNS = Path("runs/fidelity")
+# the calibrated model of docs/calibration.md (μ 1, γ_n 5e4, dt 1e-4), and the restitution family at μ = 1
+# and e = 0.3: LAMMPS' coeff_restitution gave 0.300 at every impact speed from 1e-2 to 1e-5 (issue 30)
+MODELS = {
+    "mu1-visco": {"mu": 1.0, "gamma_n": 5e4},
+    "mu0.5-visco": {"mu": 0.5, "gamma_n": 5e4},
+    "mu0.1-visco": {"mu": 0.1, "gamma_n": 5e4},
+    "mu0-visco": {"mu": 0.0, "gamma_n": 5e4},
+    "mu1-e0.3": {"mu": 1.0, "damping": "coeff_restitution", "restitution": 0.3},
+    "mu0.5-e0.3": {"mu": 0.5, "damping": "coeff_restitution", "restitution": 0.3},
+    "mu0.1-e0.3": {"mu": 0.1, "damping": "coeff_restitution", "restitution": 0.3},
+    "mu0-e0.3": {"mu": 0.0, "damping": "coeff_restitution", "restitution": 0.3},
+}
+CELLS = {f"n{n}-{rung}-{name}": {"n": n, "rung": rung, "model": model}
+         for n in (200, 400) for rung in ("paper",) for name, model in MODELS.items()}
+
+
+def specs(cell: str, samples: int, protocols=scaling.PROTOCOL_NAMES) -> list:
+    c = CELLS[cell]
+    compress = {**scaling.RUNGS[c["rung"]], "dt": scaling.DT, "target_pressure": 72.0}
+    return [ensemble_spec(samples=samples, master_seed=scaling.MASTER_SEED, threads=1, checkpoint_interval=300.0,
+                          packing={"n": c["n"], "packing_fraction": scaling.START_PACKING_FRACTION},
+                          model=c["model"], compress={**compress, "protocol": p}) for p in protocols]
+
+
+def _progress(row: dict) -> None:
+    running = ", ".join(f"{r.get('key', '?')} φ {r.get('packing_fraction', float('nan')):.4f} "
+                        f"P {r.get('pressure', float('nan')):.3g}" for r in row.get("running", []))
+    print(f"{row['done']}/{row['total']} done; {running}", flush=True)
+
+
+def run(cell: str, samples: int, protocol: str | None) -> None:
+    protocols = (protocol,) if protocol else scaling.PROTOCOL_NAMES
+    last = {"t": 0.0}
+
+    def throttled(row):
+        import time
+
+        if time.time() - last["t"] >= 600:  # one line every 10 minutes in the log
+            last["t"] = time.time()
+            _progress(row)
+
+    run_ensembles(specs(cell, samples, protocols), RUNS / cell, workers=1, progress=throttled)
+
+
+def record() -> None:
+    """Every finished, not yet recorded sample into docs/fidelity.json, under a lock (queues share the file)."""
+    import fcntl
+
+    with open(RECORDS.with_name(f".{RECORDS.name}.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        _record_unlocked()
+
+
+def _record_unlocked() -> None:
+    data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"version": 1, "cells": {}}
+    for cell, c in CELLS.items():
+        for spec in specs(cell, 1):
+            entry_key = f"{cell}/{spec.protocol}"
+            found = sorted((RUNS / cell / spec.protocol).glob("sample_*.h5")) if (RUNS / cell).exists() else []
+            found = [f for f in found if not f.name.endswith(".ckpt.h5")]
+            if not found:
+                continue
+            entry = data["cells"].setdefault(entry_key, {
+                "cell": cell, "protocol": spec.protocol, "n": c["n"], "rung": c["rung"],
+                "model": spec.model.model_dump(mode="json"), "compress": spec.compress.model_dump(mode="json"),
+                "packing": spec.packing.model_dump(mode="json"), "master_seed": spec.master_seed,
+                "command": f"python benchmarks/fidelity_campaign.py run {cell} --protocol {spec.protocol}",
+                "analysis": scaling.analysis_parameters(c["n"]), "samples": {}})
+            for path in found:
+                index = int(path.stem.split("_")[1])
+                if str(index) in entry["samples"]:
+                    continue
+                assert path == sample_paths(RUNS / cell, spec.protocol, index)["file"]
+                rec = scaling.sample_record(path, entry["analysis"])
+                rec["file"] = str(path)
+                entry["samples"][str(index)] = rec
+                print(f"recorded {entry_key}/{index:03d}: φ {rec['packing_fraction']:.5f} "
+                      f"φ_J {rec['jamming_packing_fraction']} MD steps {rec['md_steps']:.3g}")
+    tmp = RECORDS.with_name(f".{RECORDS.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, RECORDS)
+
+
+def commit_records(message: str, retries: int = 10) -> bool:
+    """``git commit --only docs/fidelity.json`` (other staged or changed files are left alone), retried while
+    another git process holds the index."""
+    for _ in range(retries):
+        done = subprocess.run(["git", "commit", "-q", "--only", str(RECORDS), "-m", message], capture_output=True,
+                              text=True)
+        if done.returncode == 0:
+            return True
+        if "nothing to commit" in done.stdout + done.stderr or "no changes" in done.stdout + done.stderr:
+            return False
+        time.sleep(3)
+    print(f"git commit failed: {done.stderr.strip()}", flush=True)
+    return False
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("cell", choices=sorted(CELLS))
+    r.add_argument("--samples", type=int, default=2)
+    r.add_argument("--protocol", choices=scaling.PROTOCOL_NAMES)
+    q = sub.add_parser("queue")
+    q.add_argument("cells", nargs="+", choices=sorted(CELLS))
+    q.add_argument("--samples", type=int, default=2)
+    q.add_argument("--protocol", choices=scaling.PROTOCOL_NAMES)
+    q.add_argument("--commit", action="store_true", help="git-commit docs/fidelity.json after every cell")
+    sub.add_parser("record")
+    sub.add_parser("list")
+    a = ap.parse_args(argv)
+    if a.what == "run":
+        run(a.cell, a.samples, a.protocol)
+    elif a.what == "queue":
+        for cell in a.cells:
+            run(cell, a.samples, a.protocol)
+            record()
+            if a.commit:
+                commit_records(f"docs/fidelity.json: record {cell}" + (f" ({a.protocol})" if a.protocol else ""))
+    elif a.what == "record":
+        record()
+    else:
+        for cell, c in CELLS.items():
+            print(cell, json.dumps(c["model"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
