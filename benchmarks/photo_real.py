@@ -19,6 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+# where the picture comes from (recorded in real.json with its file name, never a local path)
+PHOTO_SOURCE = "PeGS (github.com/jekollmer/PEGS), DATA/test/Step09-0001.jpg, (c) Jonathan Kollmer"
+
 from jamstress.io import force_balance
 from jamstress.photoelastic.commands import save_solution
 from jamstress.photoelastic.detect import detect_packing
@@ -62,7 +65,7 @@ def main():
     frame_net = bal.net_force.sum(axis=0)
     wall = p.wall_contacts.force
     result = {
-        "photo": str(args.photo), "frame_px": [x0, y0, x1, y1], "detection": det.summary(),
+        "photo": Path(args.photo).name, "photo_source": PHOTO_SOURCE, "frame_px": [x0, y0, x1, y1], "detection": det.summary(),
         "pixels_per_unit": det.pixels_per_unit, "intensity_levels": [float(dark), float(top)],
         "f_sigma": args.f_sigma, "psf_sigma": args.psf, "seconds_detect": t_detect, "seconds_solve": t_solve,
         "disks": [{"index": i, "x_px": float(det.centres_px[i, 0]), "y_px": float(det.centres_px[i, 1]),

@@ -28,3 +28,33 @@ def test_result_files_get_the_mode_of_the_umask(tmp_path):
         os.umask(old)
     for path in (h5, data, js.io.mass_file_for(data)):
         assert stat.S_IMODE(os.stat(path).st_mode) == 0o640, path
+
+
+def test_shipped_data_holds_no_machine_path():
+    """docs/ files name their sources (a file name, a repository), never a path on the machine that made them."""
+    import json
+    import re
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    machine = re.compile(r"^(/tmp/|/work/|/root/|/home/|/Users/|[A-Za-z]:\\)")
+    found = []
+
+    def walk(value, where):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(v, f"{where}.{k}")
+        elif isinstance(value, list):
+            for k, v in enumerate(value):
+                walk(v, f"{where}[{k}]")
+        elif isinstance(value, str) and machine.match(value):
+            found.append(f"{where} = {value}")
+
+    files = sorted(docs.glob("*.json"))
+    assert files
+    for path in files:
+        walk(json.loads(path.read_text()), path.name)
+    for path in sorted(docs.glob("*.jsonl")):
+        for n, line in enumerate(path.read_text().splitlines()):
+            walk(json.loads(line), f"{path.name}:{n + 1}")
+    assert found == []

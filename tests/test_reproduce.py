@@ -10,7 +10,8 @@ import pytest
 
 import jamstress as js
 from jamstress.errors import JamstressError
-from jamstress.report import FIGURES, _relaxation_warning, protocol_effect, protocol_table, table_rows
+from jamstress.report import (FIGURES, _relaxation_warning, effect_verdicts, protocol_effect, protocol_table,
+                              table_rows)
 from jamstress.reproduce import PRESETS, preset_parameters, reproduce, specs_from
 
 VOID = {"meta", "img", "br", "hr", "link", "input"}
@@ -36,10 +37,23 @@ class StrictHTML(HTMLParser):
             self.stack.pop()
 
 
-def test_reproduce_tiny_run_writes_the_whole_report(tmp_path):
+def test_reproduce_tiny_run_writes_the_whole_report(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from jamstress import plotting
+
+    off_canvas = {}  # every file the report saves: the texts that leave the canvas, as saved
+    savefig = Figure.savefig
+
+    def checked(self, fname, *args, **kwargs):
+        off_canvas[Path(str(fname)).name] = plotting.texts_off_canvas(self)
+        return savefig(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", checked)
     out = tmp_path / "report"
     results = reproduce(out, "quick", workers=2, command="jamstress reproduce (test)", n=32, samples=2,
                         strain_step=5e-3, target_pressure=1.0, force_tol=1e-6)
+    assert len(off_canvas) == 2 * len(FIGURES) and all(v == [] for v in off_canvas.values()), off_canvas
     html = (out / "index.html").read_text()
     assert html.startswith("<!DOCTYPE html>")
     parser = StrictHTML()
@@ -65,7 +79,15 @@ def test_reproduce_tiny_run_writes_the_whole_report(tmp_path):
         assert results["table"][proto]["relaxed_samples"] == 2
     assert "not relaxed" not in html
     # the comparison the issue asks for is computed (this tiny run is far too small to show it)
-    assert set(results["effect"]) >= {"sp_ratio", "sp_ratio_err", "eta_frictional", "eta_frictionless", "shown"}
+    assert set(results["effect"]) >= {"sp_ratio", "sp_ratio_err", "eta_frictional", "eta_frictionless",
+                                      "amplitude_shown", "decay_shown"}
+    # two verdicts, each with its σ-level, and the settings against the paper's, in the report
+    amplitude, decay = results["verdicts"]
+    assert amplitude.startswith("Amplitude (frictional packings fluctuate more): ") and "σ" in amplitude
+    assert decay.startswith("Decay (their fluctuations decay more slowly, smaller η): ") and "σ" in decay
+    assert results["settings"].startswith("Settings against the paper's: N = ") and "(paper 16000)" in results["settings"]
+    md = (out / "report.md").read_text()
+    assert amplitude in md and decay in md and results["settings"] in md
 
 
 def _analysis(S, err, eta, eta_err):
@@ -74,7 +96,7 @@ def _analysis(S, err, eta, eta_err):
     return {"pressure_spectrum": spectrum, "exponents": {"eta": eta, "eta_err": eta_err}}
 
 
-def test_protocol_effect_needs_both_differences_beyond_two_standard_errors():
+def test_protocol_effect_gives_amplitude_and_decay_their_own_verdicts():
     table = {p: {"pressure": (2.0, 0.0), "eta": (eta, 0.1)} for p, eta in
              (("frictional", 1.0), ("frictionless-until-jamming", 2.0))}
     clear = {"frictional": _analysis([12.0, 6, 3], [1.0, 1, 1], 1.0, 0.1),
@@ -82,10 +104,16 @@ def test_protocol_effect_needs_both_differences_beyond_two_standard_errors():
     e = protocol_effect(clear, table)
     assert e["sp_ratio"] == pytest.approx(3.0) and e["k_min"] == 0.3
     assert e["sp_difference_sigma"] == pytest.approx(8 / np.sqrt(2) / 1.0)
-    assert e["eta_difference_sigma"] == pytest.approx(1.0 / np.hypot(0.1, 0.1)) and e["shown"]
+    assert e["eta_difference_sigma"] == pytest.approx(1.0 / np.hypot(0.1, 0.1))
+    assert e["amplitude_shown"] and e["decay_shown"] and e["shown"]
     noisy = {"frictional": _analysis([12.0, 6, 3], [6.0, 1, 1], 1.0, 0.1),
              "frictionless-until-jamming": _analysis([4.0, 4, 3], [3.0, 1, 1], 2.0, 0.1)}
-    assert not protocol_effect(noisy, table)["shown"]
+    e = protocol_effect(noisy, table)  # the amplitude within its errors, the decay still apart
+    assert not e["amplitude_shown"] and e["decay_shown"] and not e["shown"]
+    amplitude, decay = effect_verdicts(e)
+    assert amplitude.startswith("Amplitude (frictional packings fluctuate more): NOT shown beyond 2σ")
+    assert decay.startswith("Decay (their fluctuations decay more slowly, smaller η): shown beyond 2σ")
+    assert f"({e['sp_difference_sigma']:.1f}σ)" in amplitude and f"{e['eta_difference_sigma']:.1f}σ" in decay
     assert protocol_effect({"frictional": clear["frictional"]}, table) is None
 
 

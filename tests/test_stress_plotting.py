@@ -142,3 +142,18 @@ def test_spectrum_and_variance_plots_have_log_axes_units_and_guides(tmp_path):
     ax = plotting.plot_torque_spectrum(st.torque_spectrum(p, n_max=12, n_bins=6))
     assert ax.get_yscale() == "log" and "tau" in ax.get_ylabel()
     plt.close(ax.figure)
+
+
+def test_a_title_wider_than_its_canvas_is_found_and_wrapped_onto_it(tmp_path):
+    """texts_off_canvas sees a title cut at the canvas edge (the report's Fig. 2 once was); save_figure wraps it."""
+    fig, axes = plt.subplots(1, 2, figsize=(6.4, 3.0))
+    long = "Fig. 2: torque-density spectrum, frictional: S_τ → 0 as k → 0 (hyperuniform), " * 2
+    axes[1].set_title(long, fontsize=9)
+    fig.suptitle("A suptitle much wider than this small canvas, on purpose, so that it is cut at both edges", fontsize=14)
+    fig.tight_layout()
+    off = plotting.texts_off_canvas(fig)
+    assert long in off and len(off) == 2
+    plotting.fit_titles(fig)
+    assert plotting.texts_off_canvas(fig) == []
+    assert "\n" in axes[1].get_title() and axes[0].get_title() == ""
+    plotting.save_figure(fig, tmp_path / "f", formats=("png",))

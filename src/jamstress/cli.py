@@ -344,12 +344,9 @@ def reproduce(
         results = run(out, preset, master_seed=master_seed, workers=workers, scheduler=scheduler, backend=backend,
                       command=_command_line(), progress=progress, samples=samples, n=n, mu=mu, kn=kn,
                       gamma_n=gamma_n, damping=damping, restitution=restitution, dt=dt)
-    effect = results["effect"]
     typer.echo(f"{out / 'index.html'}")
-    if effect is not None:
-        typer.echo(f"S_P ratio at k = {effect['k_min']:.3f} (frictional / frictionless until jamming): "
-                   f"{effect['sp_ratio']:.2f} ± {effect['sp_ratio_err']:.2f}; η {effect['eta_frictional']:.2f} vs "
-                   f"{effect['eta_frictionless']:.2f}; effect {'shown' if effect['shown'] else 'NOT shown'} beyond the error bars")
+    for verdict in results["verdicts"]:
+        typer.echo(verdict)
 
 
 @app.command()

@@ -245,12 +245,63 @@ def plot_pressure_variance(variance, ax=None, *, guides: bool = True, label: str
     return log_axes(ax, R_LABEL, r"$V_P(R)$ (force$^2$/length$^2$)")
 
 
+def texts_off_canvas(fig, slack_px: float = 1.0) -> list[str]:
+    """The visible texts of ``fig`` (titles, labels, tick labels, legends) whose drawn extent leaves its canvas."""
+    from matplotlib.text import Text
+
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    width, height = fig.canvas.get_width_height()
+    not_drawn = set()  # tick labels of ticks outside the view limits exist but are not drawn
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            eps = 1e-9 * (hi - lo)
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                if not lo - eps <= tick.get_loc() <= hi + eps:
+                    not_drawn.update((id(tick.label1), id(tick.label2)))
+    off = []
+    for text in fig.findobj(Text):
+        if id(text) in not_drawn or not text.get_visible() or not text.get_text().strip():
+            continue
+        box = text.get_window_extent(renderer)
+        if box.x0 < -slack_px or box.y0 < -slack_px or box.x1 > width + slack_px or box.y1 > height + slack_px:
+            off.append(text.get_text())
+    return off
+
+
+def fit_titles(fig) -> None:
+    """Wrap every axes title and the suptitle that is wider than the canvas onto more lines, then lay out again."""
+    import textwrap
+
+    fig.tight_layout()
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    width = fig.canvas.get_width_height()[0]
+    titles = [t for ax in fig.axes for t in (ax.title, ax._left_title, ax._right_title)]
+    if getattr(fig, "_suptitle", None) is not None:
+        titles.append(fig._suptitle)
+    wrapped = False
+    for t in titles:
+        text = t.get_text()
+        box = t.get_window_extent(renderer)
+        centre = 0.5 * (box.x0 + box.x1)
+        room = 2.0 * min(centre, width - centre)  # the widest text centred there that stays on the canvas
+        if text and box.width > 0.98 * room:
+            chars = max(20, int(len(text) * 0.9 * room / max(box.width, 1.0)))
+            t.set_text(textwrap.fill(text, chars))
+            wrapped = True
+    if wrapped:
+        fig.tight_layout()
+
+
 def save_figure(ax_or_fig, stem, formats=("png", "pdf"), dpi: int = 150) -> list:
-    """Save to ``stem.<fmt>`` for each format, close the figure, return the paths."""
+    """Save to ``stem.<fmt>`` for each format (titles wider than the canvas wrapped: ``fit_titles``), close the
+    figure, return the paths."""
     from pathlib import Path
 
     fig = ax_or_fig.figure if hasattr(ax_or_fig, "figure") and not hasattr(ax_or_fig, "savefig") else ax_or_fig
-    fig.tight_layout()
+    fit_titles(fig)
     out = []
     for fmt in formats:
         path = Path(f"{stem}.{fmt}")

@@ -13,10 +13,13 @@ import pegs`` then ``jamstress analyze``). Figures (PNG, and PDF next to them):
 
 Uncertainties: sample means carry the standard error over samples; S_P, S_τ and V_P carry
 the standard errors stored by ``analyze``; ν carries its fit error, η its jackknife error over
-samples (``stress.fit_eta``). The protocol effect is
-stated as (a) the ratio of S_P/⟨P⟩² in the lowest k bin, frictional over frictionless-until-
-jamming, with its propagated error, (b) η of both, and (c) the ratio of V_P/⟨P⟩² at the largest R,
-each with the distance in standard errors; "shown" needs (a) and (b) beyond two standard errors.
+samples (``stress.fit_eta``). The paper's two claims get one verdict each, with its σ-level
+(the difference in standard errors): the **amplitude** (frictional packings fluctuate more: the
+ratio of S_P/⟨P⟩² in the lowest k bin, frictional over frictionless-until-jamming, and the ratio of
+V_P/⟨P⟩² at the largest R; shown when every available one is beyond two standard errors) and the
+**decay** (their fluctuations decay more slowly: η of the frictional packings below the other's by
+more than two standard errors). The report also says where the run's settings stand against the
+paper's (N, rung, model).
 """
 
 from __future__ import annotations
@@ -90,10 +93,12 @@ def protocol_effect(analyses: dict, table: dict) -> dict | None:
         vp = {"r_max": float(va.R[-1]), "vp_ratio": float(xa / xb),
               "vp_ratio_err": float(xa / xb * math.hypot(exa / xa, exb / xb)),
               "vp_difference_sigma": float((xa - xb) / math.hypot(exa, exb))}
+    amplitude = bool(diff_sigma > 2 and vp.get("vp_difference_sigma", math.inf) > 2)
+    decay = bool(eta_sigma > 2)
     return {"k_min": float(sa.k[ia]), "sp_ratio": float(ratio), "sp_ratio_err": float(ratio_err),
             "sp_difference_sigma": float(diff_sigma), "eta_frictional": eta_a, "eta_frictionless": eta_b,
             "eta_difference_sigma": float(eta_sigma), **vp,
-            "shown": bool(diff_sigma > 2 and eta_sigma > 2)}
+            "amplitude_shown": amplitude, "decay_shown": decay, "shown": amplitude and decay}
 
 
 # ---------------------------------------------------------------------------- figures
@@ -227,18 +232,47 @@ def _relaxation_warning(table: dict) -> str:
             "stresses are not those of mechanically balanced packings (see max_force in the sample files).")
 
 
-def _effect_text(effect: dict | None) -> str:
+def _shown(flag: bool) -> str:
+    return "shown" if flag else "NOT shown"
+
+
+def effect_verdicts(effect: dict | None) -> list[str]:
+    """The two verdicts (amplitude, decay), each one sentence with its σ-levels."""
     if effect is None:
-        return "The protocol effect needs both the frictional and the frictionless-until-jamming ensembles."
-    verdict = "shown beyond the error bars" if effect["shown"] else "NOT shown beyond the error bars (2 standard errors)"
-    return (f"Protocol effect {verdict}: at the lowest k = {effect['k_min']:.3f}, S_P/⟨P⟩² of the frictional "
-            f"packings is {effect['sp_ratio']:.2f} ± {effect['sp_ratio_err']:.2f} times that of the "
-            f"frictionless-until-jamming packings ({effect['sp_difference_sigma']:.1f} standard errors apart); "
-            f"η = {effect['eta_frictional']:.2f} (frictional) vs {effect['eta_frictionless']:.2f} "
-            f"(frictionless until jamming), {effect['eta_difference_sigma']:.1f} standard errors apart"
-            + (f"; at the largest R = {effect['r_max']:.2f}, V_P/⟨P⟩² of the frictional packings is "
-               f"{effect['vp_ratio']:.2f} ± {effect['vp_ratio_err']:.2f} times the other "
-               f"({effect['vp_difference_sigma']:.1f} standard errors apart)" if "vp_ratio" in effect else "") + ".")
+        return ["The protocol effect needs both the frictional and the frictionless-until-jamming ensembles."]
+    vp = (f" and V_P/⟨P⟩² at the largest R = {effect['r_max']:.2f} is {effect['vp_ratio']:.2f} ± "
+          f"{effect['vp_ratio_err']:.2f} times ({effect['vp_difference_sigma']:.1f}σ)" if "vp_ratio" in effect else "")
+    return [f"Amplitude (frictional packings fluctuate more): {_shown(effect['amplitude_shown'])} beyond 2σ: "
+            f"S_P/⟨P⟩² at the lowest k = {effect['k_min']:.3f} is {effect['sp_ratio']:.2f} ± "
+            f"{effect['sp_ratio_err']:.2f} times that of the frictionless-until-jamming packings "
+            f"({effect['sp_difference_sigma']:.1f}σ){vp}.",
+            f"Decay (their fluctuations decay more slowly, smaller η): {_shown(effect['decay_shown'])} beyond 2σ: "
+            f"η = {effect['eta_frictional']:.2f} (frictional) vs {effect['eta_frictionless']:.2f} (frictionless "
+            f"until jamming), {effect['eta_difference_sigma']:.1f}σ (the paper: η ≈ 1 against a faster decay)."]
+
+
+# the seed paper's settings (N, rung); its model constants are in PRB 103, 054110, not known here
+PAPER_SETTINGS = {"n": 16000, "strain_step": 2e-5, "force_tol": 1e-7}
+
+
+def settings_text(parameters: dict) -> str:
+    """Where the run's N, rung and model stand against the paper's (one sentence)."""
+    from .model import HertzMindlin
+    from .protocols import CompressSettings
+
+    c = CompressSettings(**{k: v for k, v in parameters.get("compress", {}).items() if k != "protocol"})
+    m = HertzMindlin(**parameters.get("model", {}))
+    n = parameters.get("n")
+    capped = (f"relaxations capped at {c.max_relax_steps:g} MD steps" +
+              (" (the final state relaxed to the tolerance)" if c.final_relax_steps else ""))
+    rung = ("the paper's rung" if (c.strain_step, c.force_tol) == (PAPER_SETTINGS["strain_step"],
+                                                                   PAPER_SETTINGS["force_tol"])
+            else f"a finite-rate rung: strain step {c.strain_step:g}, |F|, |τ| < {c.force_tol:g}, {capped}")
+    damping = (f"γ_n {m.gamma_n:g}" if m.damping == "viscoelastic" else f"restitution e = {m.restitution:g}")
+    return (f"Settings against the paper's: N = {n} (paper {PAPER_SETTINGS['n']}); {rung} (paper: strain step "
+            f"{PAPER_SETTINGS['strain_step']:g}, every relaxation to |F|, |τ| < {PAPER_SETTINGS['force_tol']:g}); model "
+            f"μ {m.mu:g}, k_n {m.kn:g}, {m.damping} damping ({damping}), dt {c.dt:g} (the paper's constants are in "
+            "PRB 103, 054110, not known here; docs/calibration.md, docs/damping.md).")
 
 
 def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dict, command: str,
@@ -256,8 +290,10 @@ def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dic
     effect = protocol_effect(analyses, table)
     pngs = write_figures(outdir / "figures", analyses, table, first_packings)
     rows = table_rows(table)
-    effect_text = " ".join(filter(None, [_relaxation_warning(table), _effect_text(effect)]))
-    results = {"table": table, "effect": effect, "command": command, "parameters": parameters,
+    verdicts = effect_verdicts(effect)
+    settings = settings_text(parameters)
+    results = {"table": table, "effect": effect, "verdicts": verdicts, "settings": settings, "command": command,
+               "parameters": parameters,
                "figures": [str(p.relative_to(outdir)) for p in pngs]}
     (outdir / "results.json").write_text(json.dumps(results, indent=1, default=str))
     captions = {
@@ -269,7 +305,8 @@ def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dic
         FIGURES[5]: "Both protocols at the same pressure, normalised by ⟨P⟩² (paper Figs. 1–3 vs 5).",
     }
     md = ["# jamstress reproduce: protocol dependence of stress correlations", "",
-          f"Command: `{command}`", "", effect_text, "",
+          f"Command: `{command}`", "", *[line for v in filter(None, [_relaxation_warning(table), *verdicts])
+                                          for line in (v, "")], settings, "",
           "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
     md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
     md += ["", "Errors: standard error over samples; ν: fit error, η: jackknife over samples "
@@ -286,7 +323,9 @@ def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dic
          "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
          "td,th{border:1px solid #999;padding:3px 8px}img{max-width:100%}figure{margin:1em 0}</style>",
          "</head>", "<body>", "<h1>jamstress reproduce: protocol dependence of stress correlations</h1>",
-         f"<p>Command: <code>{esc(command)}</code></p>", f"<p>{esc(effect_text)}</p>", "<table>",
+         f"<p>Command: <code>{esc(command)}</code></p>",
+         *[f"<p>{esc(v)}</p>" for v in filter(None, [_relaxation_warning(table), *verdicts])],
+         f"<p>{esc(settings)}</p>", "<table>",
          "<tr>" + "".join(f"<th>{esc(c)}</th>" for c in rows[0]) + "</tr>"]
     h += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows[1:]]
     h += ["</table>", "<p>Errors: standard error over samples; ν: fit error, η: jackknife over samples. "

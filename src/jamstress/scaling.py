@@ -587,7 +587,7 @@ def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, in
         for index in range(*sample_range):
             path = out / "runs" / cell / protocol / f"sample_{index:03d}.h5"
             rec = sample_record(path, entry["analysis"])
-            rec["file"] = str(path.resolve())
+            rec["file"] = str(Path(cell) / protocol / path.name)  # relative to the runs directory, as ``record``
             entry["samples"] = sorted([s for s in entry["samples"] if s["index"] != index] + [rec],
                                       key=lambda r: r["index"])
             done.append(f"{key}/{index:03d}")
