@@ -112,6 +112,9 @@ def test_protocol_effect_gives_amplitude_and_decay_their_own_verdicts():
     assert not e["amplitude_shown"] and e["decay_shown"] and not e["shown"]
     amplitude, decay = effect_verdicts(e)
     assert amplitude.startswith("Amplitude (frictional packings fluctuate more): NOT shown beyond 2σ")
+    e2 = dict(e, amplitude_shown_by=["V_P(R)"], vp_ratio=1.7, vp_ratio_err=0.3, vp_difference_sigma=2.6, r_max=4.1)
+    assert effect_verdicts(e2)[0].startswith("Amplitude (frictional packings fluctuate more): shown by V_P(R) only "
+                                             "beyond 2σ") and "(2.6σ)" in effect_verdicts(e2)[0]
     assert decay.startswith("Decay (their fluctuations decay more slowly, smaller η): shown beyond 2σ")
     assert f"({e['sp_difference_sigma']:.1f}σ)" in amplitude and f"{e['eta_difference_sigma']:.1f}σ" in decay
     assert protocol_effect({"frictional": clear["frictional"]}, table) is None

@@ -16,7 +16,8 @@ the standard errors stored by ``analyze``; ν carries its fit error, η its jack
 samples (``stress.fit_eta``). The paper's two claims get one verdict each, with its σ-level
 (the difference in standard errors): the **amplitude** (frictional packings fluctuate more: the
 ratio of S_P/⟨P⟩² in the lowest k bin, frictional over frictionless-until-jamming, and the ratio of
-V_P/⟨P⟩² at the largest R; shown when every available one is beyond two standard errors) and the
+V_P/⟨P⟩² at the largest R; "shown" when both are beyond two standard errors, "shown by … only" when
+one is) and the
 **decay** (their fluctuations decay more slowly: η of the frictional packings below the other's by
 more than two standard errors). The report also says where the run's settings stand against the
 paper's (N, rung, model).
@@ -93,12 +94,16 @@ def protocol_effect(analyses: dict, table: dict) -> dict | None:
         vp = {"r_max": float(va.R[-1]), "vp_ratio": float(xa / xb),
               "vp_ratio_err": float(xa / xb * math.hypot(exa / xa, exb / xb)),
               "vp_difference_sigma": float((xa - xb) / math.hypot(exa, exb))}
-    amplitude = bool(diff_sigma > 2 and vp.get("vp_difference_sigma", math.inf) > 2)
+    beyond = {"S_P(k)": bool(diff_sigma > 2)}
+    if vp:
+        beyond["V_P(R)"] = bool(vp["vp_difference_sigma"] > 2)
+    amplitude = all(beyond.values())
     decay = bool(eta_sigma > 2)
     return {"k_min": float(sa.k[ia]), "sp_ratio": float(ratio), "sp_ratio_err": float(ratio_err),
             "sp_difference_sigma": float(diff_sigma), "eta_frictional": eta_a, "eta_frictionless": eta_b,
             "eta_difference_sigma": float(eta_sigma), **vp,
-            "amplitude_shown": amplitude, "decay_shown": decay, "shown": amplitude and decay}
+            "amplitude_shown": amplitude, "amplitude_shown_by": [k for k, v in beyond.items() if v],
+            "decay_shown": decay, "shown": amplitude and decay}
 
 
 # ---------------------------------------------------------------------------- figures
@@ -242,7 +247,9 @@ def effect_verdicts(effect: dict | None) -> list[str]:
         return ["The protocol effect needs both the frictional and the frictionless-until-jamming ensembles."]
     vp = (f" and V_P/⟨P⟩² at the largest R = {effect['r_max']:.2f} is {effect['vp_ratio']:.2f} ± "
           f"{effect['vp_ratio_err']:.2f} times ({effect['vp_difference_sigma']:.1f}σ)" if "vp_ratio" in effect else "")
-    return [f"Amplitude (frictional packings fluctuate more): {_shown(effect['amplitude_shown'])} beyond 2σ: "
+    by = effect.get("amplitude_shown_by", [])
+    amplitude = ("shown" if effect["amplitude_shown"] else f"shown by {' and '.join(by)} only" if by else "NOT shown")
+    return [f"Amplitude (frictional packings fluctuate more): {amplitude} beyond 2σ: "
             f"S_P/⟨P⟩² at the lowest k = {effect['k_min']:.3f} is {effect['sp_ratio']:.2f} ± "
             f"{effect['sp_ratio_err']:.2f} times that of the frictionless-until-jamming packings "
             f"({effect['sp_difference_sigma']:.1f}σ){vp}.",

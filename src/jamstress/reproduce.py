@@ -30,9 +30,8 @@ PRESETS = {
     # (4 time units: a finite-rate compression of ≈ 7.5e-5 per unit time, because near jamming the
     # pure-NVE relaxations of the frictional gas take 10^6 steps and more), the final state is
     # relaxed to the tolerance (up to 2e6 steps), and jamming is read from the capped states.
-    # 8 samples per protocol: with 6 the verdict on η was a fluctuation (η 2.07 ± 0.15 vs 2.51 ± 0.10;
-    # the first 8 and 10 samples give 2.18 ± 0.16 vs 2.36 ± 0.12 and 2.25 ± 0.13 vs 2.36 ± 0.09).
-    # Measured on 2 cores from a fresh clone: 83–85 s per sample, 11.6 min for the whole preset.
+    # 8 samples per protocol: with 6, the verdict on η was a fluctuation of the sample set. Its wall time is
+    # in the README (measured from a fresh clone).
     "quick": {"n": 400, "samples": 8, "packing_fraction": 0.5,
               "protocols": ["frictional", "frictionless-until-jamming"],
               "compress": {"strain_step": 3e-4, "force_tol": 1e-6, "target_pressure": 72.0,
