@@ -143,3 +143,29 @@ def test_sigint_inside_a_numba_kernel_is_a_keyboard_interrupt_not_a_crash(tmp_pa
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, (done.returncode, done.stderr[-2000:])
     assert "KeyboardInterrupt at step" in done.stdout
+
+
+@pytest.mark.lammps
+@pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.validation)])
+def test_signal_to_a_lammps_backend_compress_checkpoints_and_the_resumed_run_ends_on_target(tmp_path, ranks):
+    """The LAMMPS backend stops after the cycle in progress on every rank, with its restart-file checkpoint;
+    a resumed LAMMPS run is not bitwise the uninterrupted one (README), so the resumed run is checked to go on
+    from the checkpoint's cycle and end relaxed at or above its target (a 64-disk packing may keep its relaxed
+    overshoot when settling would unjam it, as protocols.Compressor does)."""
+    lammps_runner = pytest.importorskip("lammps_runner")
+    if not lammps_runner.lammps_available():
+        pytest.skip("LAMMPS (pip install lammps mpich) is not available")
+    out = tmp_path / "p.h5"
+    ckpt = Path(f"{out}.ckpt.h5")
+    cmd = [JAMSTRESS, "compress", *COMPRESS, "--backend", "lammps", "--lever-arm", "lammps", "--ranks", str(ranks),
+           "--checkpoint-every", "0.2", "--out", str(out)]
+    cmd.remove("--quiet")  # the launcher passes a signal on at the next log row
+    status, err = _signal_when(cmd, ckpt.exists, signal.SIGINT)
+    assert status == 130, err
+    assert f"interrupted by SIGINT: checkpoint {ckpt}" in err and "Traceback" not in err
+    assert ckpt.exists() and not out.exists()
+    stopped_at = len(js.read_compression_log(ckpt)["pressure"])
+    subprocess.run(cmd + ["--resume"], check=True, capture_output=True)
+    s = js.Packing.load(out).metadata["compression"]
+    log = js.read_compression_log(out)
+    assert s["relaxed"] and s["pressure"] >= 0.99 * 20.0 and len(log["pressure"]) > stopped_at > 0

@@ -18,13 +18,17 @@ import json
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
 import warnings
 from pathlib import Path
 
+from .. import interrupts
 from ..errors import JamstressError, fail
+
+INTERRUPTED = "interrupted by signal "  # the stderr line of a rank that stopped on a signal (after its checkpoint)
 
 WORLD_SIZE_VARIABLES = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "MV2_COMM_WORLD_SIZE", "PMIX_SIZE")
 WORLD_RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "MV2_COMM_WORLD_RANK", "PMIX_RANK")
@@ -122,14 +126,22 @@ def _launch(packing, model, settings, ranks, checkpoint, checkpoint_interval, pr
         (workdir / "job.json").write_text(json.dumps(job))
         command = [*launcher(), "-n", str(ranks), sys.executable, "-m", "jamstress.lammps_backend", str(workdir)]
         env = dict(os.environ, OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"))
-        with open(workdir / "stderr.txt", "w") as err:
+        with open(workdir / "stderr.txt", "w") as err, interrupts.deferred():
             proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=err, text=True, env=env)
+            passed_on = False
             for line in proc.stdout:
+                if interrupts.pending() is not None and not passed_on:  # seen at the next log row
+                    proc.send_signal(signal.SIGTERM)  # the launcher passes it on to the ranks
+                    passed_on = True
                 if progress is not None and line.startswith("{"):
                     progress(json.loads(line))
             code = proc.wait()
+            here = interrupts.consume()
+        lines = [x for x in (workdir / "stderr.txt").read_text().splitlines() if x.strip()]
+        stopped = [int(x[len(INTERRUPTED):]) for x in lines if x.startswith(INTERRUPTED)]
+        if stopped or (here is not None and code != 0):
+            raise interrupts.Interrupted(here if here is not None else stopped[0], checkpoint)  # the signal sent here
         if code != 0:
-            lines = [x for x in (workdir / "stderr.txt").read_text().splitlines() if x.strip()]
             user = [x for x in lines if x.startswith("error: ")]
             raise JamstressError(user[0][len("error: "):] if user else
                                  f"the lammps backend failed (exit {code}): {' | '.join(lines[-5:])}")

@@ -5,10 +5,12 @@ import sys
 import warnings
 from pathlib import Path
 
+from .. import interrupts
 from ..errors import JamstressError
 from ..model import HertzMindlin
 from ..packing import Packing
 from ..protocols import CompressSettings
+from . import INTERRUPTED
 from .driver import LammpsCompressor
 
 
@@ -34,6 +36,9 @@ def main(workdir: str) -> int:
     except JamstressError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return 2
+    except interrupts.Interrupted as exc:  # every rank checkpointed; the launcher reports it
+        print(f"{INTERRUPTED}{exc.signum}", file=sys.stderr, flush=True)
+        return exc.exit_status
     return 0
 
 

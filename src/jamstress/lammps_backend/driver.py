@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import signal
 import math
 import os
 import time
@@ -41,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupts
 from ..contact_law import LEVER_LAMMPS, spring_from_force
 from ..errors import JamstressError, fail
 from ..h5 import atomic_h5, open_jamstress
@@ -297,8 +299,11 @@ class LammpsCompressor:
             count = int(np.sum((fn > 0) & (a[:, 4] >= self.mu * fn * (1 - 1e-9))))
         due = (self.rank == 0 and self.checkpoint is not None and
                time.perf_counter() - self._t_saved >= self.checkpoint_interval)
-        total, due_anywhere = self._allreduce_sum(float(count or 0), float(due))
-        return (None if count is None else int(round(total))), due_anywhere > 0
+        # one reduction (compute reduce gives its first value again within a timestep): the due flag (rank 0
+        # only) in the parity of the second sum, the ranks with a pending signal in twice their count
+        total, flags = self._allreduce_sum(float(count or 0), float(due) + 2.0 * (interrupts.pending() is not None))
+        self._stop_asked = flags >= 2  # a signal on any rank: every rank checkpoints and stops after this cycle
+        return (None if count is None else int(round(total))), int(round(flags)) % 2 == 1
 
     def _record(self, steps: int, converged: bool) -> dict:
         s = self._snapshot()
@@ -400,7 +405,15 @@ class LammpsCompressor:
         return row
 
     def run(self, stop_after_cycles: int | None = None) -> CompressionResult | None:
-        """Cycle until the target pressure, then settle (protocols.Compressor.run); the result on every rank."""
+        """Cycle until the target pressure, then settle (protocols.Compressor.run); the result on every rank.
+
+        SIGINT or SIGTERM on any rank (interrupts.py) ends the cycle in progress (its relaxation is one LAMMPS
+        run), then every rank writes the checkpoint (if one is set) and raises ``interrupts.Interrupted``; a
+        signal while settling is acted on when the run ends."""
+        with interrupts.deferred():
+            return self._cycles(stop_after_cycles)
+
+    def _cycles(self, stop_after_cycles: int | None) -> CompressionResult | None:
         s = self.settings
         done_here = 0
         while self.phase != "done":
@@ -414,8 +427,12 @@ class LammpsCompressor:
                     self.phase = "settle"
                 self._report(row)
                 stop = stop_after_cycles is not None and done_here >= stop_after_cycles and self.phase == "compress"
-                if self.checkpoint is not None and (self._due or stop):
+                asked = self._stop_asked and self.phase == "compress"
+                if self.checkpoint is not None and (self._due or stop or asked):
                     self.save_checkpoint(self._write_restart("checkpoint.restart"))
+                if asked:
+                    signum = interrupts.consume() or signal.SIGTERM  # SIGTERM: the signal reached another rank
+                    raise interrupts.Interrupted(signum, self.checkpoint)
                 if stop:
                     return None
             if self.phase == "settle":
