@@ -24,6 +24,7 @@ nav:
       - HDF5 schema: hdf5_schema.md
   - Results:
       - Scaling campaign: scaling.md
+      - "Fidelity campaign: φ_J(μ)": fidelity.md
       - Restitution against impact speed: restitution.md
       - Benchmarks: benchmarks.md
   - API reference:

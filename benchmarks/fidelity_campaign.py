@@ -10,6 +10,7 @@ contributions), into ``docs/fidelity.json`` under its cell, with the cell's full
     python benchmarks/fidelity_campaign.py record            # every finished sample of every cell
     python benchmarks/fidelity_campaign.py queue n200-paper-mu0.5-e0.3 n200-paper-mu0.1-e0.3 --protocol frictional \
         --samples 1 --commit                                  # cells one after another, recorded and committed
+    python benchmarks/fidelity_campaign.py report            # docs/fidelity.md from the records alone
     python benchmarks/fidelity_campaign.py list              # the cells and their commands
 
 Run it below interactive work, as README's scaling section says (setsid + autogroup + nice).
@@ -19,6 +20,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+import numpy as np
 import os
 import subprocess
 import sys
@@ -113,12 +116,66 @@ def _record_unlocked() -> None:
     os.replace(tmp, RECORDS)
 
 
+# Silbert, Soft Matter 6, 2918 (2010), Table I, 2D, as transcribed in a third-party repository (issue 30)
+SILBERT_PHI_J = {0.0: 0.843, 0.1: 0.836, 0.2: 0.827, 0.5: 0.801, 1.0: 0.779, 10.0: 0.767}
+REPORT = Path("docs/fidelity.md")
+
+
+def _mean_err(values: list) -> str:
+    values = [v for v in values if v is not None]
+    if not values:
+        return "—"
+    if len(values) == 1:
+        return f"{values[0]:.4f} (1)"
+    a = np.asarray(values, float)
+    return f"{a.mean():.4f} ± {a.std(ddof=1) / np.sqrt(len(a)):.4f} ({len(a)})"
+
+
+def report() -> Path:
+    """docs/fidelity.md: φ_J(μ) on the paper's rung for both damping families beside Silbert's values, and the
+    cost of a sample, from docs/fidelity.json alone."""
+    data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"cells": {}}
+    families = {"visco": "viscoelastic, γ_n 5e4", "e0.3": "coeff_restitution, e 0.3"}
+    lines = ["# The fidelity campaign: φ_J(μ) on the paper's rung", "",
+             "Frictional protocol, the paper's rung (strain step 2e-5, every |F|, |τ| < 1e-7, P = 72), dt 1e-4, "
+             "k_n 2e5, the scaling preset's dilute start (φ 0.5, master seed 1). φ_J: the first relaxed state with P > 1e-4. "
+             "Mean ± standard error over samples (their number in brackets). Every number comes from the per-sample "
+             "records in `docs/fidelity.json` (`python benchmarks/fidelity_campaign.py report`).", ""]
+    for n in sorted({c["n"] for c in CELLS.values()}):
+        rows = []
+        for mu in (0.0, 0.1, 0.5, 1.0):
+            cells = {fam: f"n{n}-paper-mu{mu:g}-{fam}" for fam in families}
+            rec = {fam: list(data["cells"].get(f"{cell}/frictional", {}).get("samples", {}).values())
+                   for fam, cell in cells.items()}
+            if not any(rec.values()):
+                continue
+            rows.append([f"{mu:g}", f"{SILBERT_PHI_J[mu]:.3f}"] +
+                        [_mean_err([r["jamming_packing_fraction"] for r in rec[f]]) for f in families] +
+                        [_mean_err([r["packing_fraction"] for r in rec[f]]) for f in families] +
+                        [" / ".join(f"{np.mean([r['md_steps'] for r in rec[f]]):.3g} steps, "
+                                    f"{np.mean([r['wall_time_s'] for r in rec[f]]) / 60:.0f} min" if rec[f] else "—"
+                                    for f in families)])
+        if not rows:
+            continue
+        names = list(families.values())
+        head = (["μ", "Silbert φ_J"] + [f"φ_J, {f}" for f in names] + [f"φ at P = 72, {f}" for f in names] +
+                [f"cost of a sample ({' / '.join(families)})"])
+        lines += [f"## N = {n}", "", "| " + " | ".join(head) + " |",
+                  "|" + "---|" * (3 + 2 * len(names))]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        lines.append("")
+    if not any(line.startswith("## N = ") for line in lines):
+        lines.append("No sample recorded yet.")
+    REPORT.write_text("\n".join(lines) + "\n")
+    return REPORT
+
+
 def commit_records(message: str, retries: int = 10) -> bool:
-    """``git commit --only docs/fidelity.json`` (other staged or changed files are left alone), retried while
-    another git process holds the index."""
+    """``git commit --only docs/fidelity.json docs/fidelity.md`` (other staged or changed files are left alone),
+    retried while another git process holds the index."""
     for _ in range(retries):
-        done = subprocess.run(["git", "commit", "-q", "--only", str(RECORDS), "-m", message], capture_output=True,
-                              text=True)
+        done = subprocess.run(["git", "commit", "-q", "--only", str(RECORDS), str(REPORT), "-m", message],
+                              capture_output=True, text=True)
         if done.returncode == 0:
             return True
         if "nothing to commit" in done.stdout + done.stderr or "no changes" in done.stdout + done.stderr:
@@ -141,6 +198,7 @@ def main(argv=None) -> int:
     q.add_argument("--protocol", choices=scaling.PROTOCOL_NAMES)
     q.add_argument("--commit", action="store_true", help="git-commit docs/fidelity.json after every cell")
     sub.add_parser("record")
+    sub.add_parser("report")
     sub.add_parser("list")
     a = ap.parse_args(argv)
     if a.what == "run":
@@ -149,8 +207,11 @@ def main(argv=None) -> int:
         for cell in a.cells:
             run(cell, a.samples, a.protocol)
             record()
+            report()
             if a.commit:
                 commit_records(f"docs/fidelity.json: record {cell}" + (f" ({a.protocol})" if a.protocol else ""))
+    elif a.what == "report":
+        print(report())
     elif a.what == "record":
         record()
     else:
