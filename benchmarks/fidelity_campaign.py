@@ -45,13 +45,17 @@ MODELS = {
     "mu0.1-e0.3": {"mu": 0.1, "damping": "coeff_restitution", "restitution": 0.3},
     "mu0-e0.3": {"mu": 0.0, "damping": "coeff_restitution", "restitution": 0.3},
 }
-CELLS = {f"n{n}-{rung}-{name}": {"n": n, "rung": rung, "model": model}
-         for n in (200, 400) for rung in ("paper",) for name, model in MODELS.items()}
+# protocol variants (a suffix of the cell name): "vd10" damps every velocity at γ = 10 until jamming, a cold
+# dilute phase (with it, contacts survive below jamming: issue 30), then the paper's NVE; a departure from the seed
+VARIANTS = {"": {}, "-vd10": {"viscous_damping": 10.0, "viscous_damping_until_jamming": True}}
+CELLS = {f"n{n}-{rung}-{name}{suffix}": {"n": n, "rung": rung, "model": model, "compress": variant}
+         for n in (200, 400) for rung in ("paper",) for name, model in MODELS.items()
+         for suffix, variant in VARIANTS.items() if not suffix or name.startswith("mu1-")}
 
 
 def specs(cell: str, samples: int, protocols=scaling.PROTOCOL_NAMES) -> list:
     c = CELLS[cell]
-    compress = {**scaling.RUNGS[c["rung"]], "dt": scaling.DT, "target_pressure": 72.0}
+    compress = {**scaling.RUNGS[c["rung"]], "dt": scaling.DT, "target_pressure": 72.0, **c["compress"]}
     return [ensemble_spec(samples=samples, master_seed=scaling.MASTER_SEED, threads=1, checkpoint_interval=300.0,
                           packing={"n": c["n"], "packing_fraction": scaling.START_PACKING_FRACTION},
                           model=c["model"], compress={**compress, "protocol": p}) for p in protocols]
@@ -166,6 +170,21 @@ def report() -> Path:
         lines.append("")
     if not any(line.startswith("## N = ") for line in lines):
         lines.append("No sample recorded yet.")
+    entries = sorted(data["cells"].values(), key=lambda e: (e["n"], e["cell"], e["protocol"]))
+    if entries:
+        lines += ["", "## Every scanned cell", "",
+                  "The calibration targets on this rung: φ = 0.819 (frictional) and 0.846 (friction off until jamming) "
+                  "at P = 72 (the paper).", "",
+                  "| cell | protocol | model | protocol change | φ_J | φ at P = 72 | Z | MD steps | wall min |",
+                  "|" + "---|" * 9]
+        for e in entries:
+            rec = list(e["samples"].values())
+            change = {k: v for k, v in e["compress"].items() if k in ("viscous_damping", "viscous_damping_until_jamming")
+                      and v}
+            lines.append(f"| {e['cell']} | {e['protocol']} | {json.dumps(e['model'])} | {json.dumps(change) if change else '—'} "
+                         f"| {_mean_err([r['jamming_packing_fraction'] for r in rec])} "
+                         f"| {_mean_err([r['packing_fraction'] for r in rec])} | {_mean_err([r['z'] for r in rec])} "
+                         f"| {np.mean([r['md_steps'] for r in rec]):.3g} | {np.mean([r['wall_time_s'] for r in rec]) / 60:.0f} |")
     REPORT.write_text("\n".join(lines) + "\n")
     return REPORT
 
@@ -174,6 +193,7 @@ def commit_records(message: str, retries: int = 10) -> bool:
     """``git commit --only docs/fidelity.json docs/fidelity.md`` (other staged or changed files are left alone),
     retried while another git process holds the index."""
     for _ in range(retries):
+        subprocess.run(["git", "add", str(RECORDS), str(REPORT)], capture_output=True)  # the first time: untracked
         done = subprocess.run(["git", "commit", "-q", "--only", str(RECORDS), str(REPORT), "-m", message],
                               capture_output=True, text=True)
         if done.returncode == 0:

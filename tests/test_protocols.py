@@ -218,3 +218,20 @@ def test_stopping_without_a_checkpoint_and_running_on_equals_one_run():
     rest = part.run()
     assert rest.packing.positions.tobytes() == whole.packing.positions.tobytes()
     assert np.array_equal(rest.log["pressure"], whole.log["pressure"])
+
+
+def test_viscous_damping_until_jamming_switches_off_exactly_at_jamming():
+    """The cold-dilute-phase option: the log follows the run damped throughout up to the jamming cycle and
+    leaves it right after; the run ends in pure NVE. Without a damping to switch off it is a one-line error."""
+    start = _start(n=32, seed=5)
+    damped = js.compress(start, js.HertzMindlin(mu=1.0), "frictional", viscous_damping=10.0, **FAST)
+    runner = js.Compressor(start, js.HertzMindlin(mu=1.0), js.CompressSettings(
+        viscous_damping=10.0, viscous_damping_until_jamming=True, **FAST))
+    switched = runner.run()
+    k = switched.summary["jamming"]["cycle"]
+    assert k == damped.summary["jamming"]["cycle"] and 5 < k < len(switched.log["pressure"]) - 2
+    assert np.array_equal(switched.log["pressure"][:k], damped.log["pressure"][:k])
+    assert not np.array_equal(switched.log["pressure"][k:k + 3], damped.log["pressure"][k:k + 3])
+    assert runner.sim.viscous_damping == 0.0 and switched.summary["relaxed"]
+    with pytest.raises(js.JamstressError, match="viscous_damping_until_jamming needs a viscous_damping > 0"):
+        js.compress(start, js.HertzMindlin(), "frictional", viscous_damping_until_jamming=True, **FAST)

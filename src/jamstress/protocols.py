@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Callable, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from . import backends, interrupts
 from .errors import JamstressError, fail
@@ -82,6 +82,15 @@ class CompressSettings(BaseModel):
     skin: float | None = Field(None, gt=0)
     viscous_damping: float = Field(0.0, ge=0, description="velocity damping rate γ (1/time): v, ω × e^(−γ dt) after "
                                    "every MD step; paper: none stated, 0 = pure NVE")
+    viscous_damping_until_jamming: bool = Field(False, description="switch viscous_damping off at jamming: a cold "
+                                                "dilute phase, then the paper's NVE (a departure from the seed's "
+                                                "protocol, which is NVE throughout)")
+
+    @model_validator(mode="after")
+    def _damping_to_switch_off(self):
+        if self.viscous_damping_until_jamming and self.viscous_damping == 0.0:
+            raise ValueError("viscous_damping_until_jamming needs a viscous_damping > 0 to switch off")
+        return self
 
 
 def check_settings_on(backend: str, settings: CompressSettings, field: str = "") -> None:
@@ -273,14 +282,15 @@ class Compressor:
         """Remember the state now (at a cycle's end) in memory: an interrupted cycle goes back to it."""
         sim = self.sim
         self._marked = ({k: np.array(v, copy=True) for k, v in sim.checkpoint_arrays().items()},
-                        dict(sim.checkpoint_attributes()), sim.sparse_steps, sim.model,
+                        dict(sim.checkpoint_attributes()), sim.sparse_steps, (sim.model, sim.viscous_damping),
                         {"cycle": self.cycle, "phase": self.phase, "jammed": self.jammed, "jamming": dict(self.jamming),
                          "settle_iterations": self.settle_iterations, "rng": self.rng.bit_generator.state},
                         {name: len(values) for name, values in self.log.items()})
 
     def _back_to_mark(self) -> None:
-        arrays, attributes, sparse_steps, model, state, lengths = self._marked
+        arrays, attributes, sparse_steps, (model, damping), state, lengths = self._marked
         self.sim.set_model(model)
+        self.sim.set_viscous_damping(damping)
         self.sim.restore_checkpoint(arrays, attributes)
         self.sim.sparse_steps = sparse_steps
         self.cycle, self.phase, self.jammed = state["cycle"], state["phase"], state["jammed"]
@@ -336,6 +346,8 @@ class Compressor:
         self.jamming = jamming_record(row)
         if self.settings.protocol == "frictionless-until-jamming":
             self.sim.set_model(self.model, reset_springs=True)
+        if self.settings.viscous_damping_until_jamming:
+            self.sim.set_viscous_damping(0.0)
 
     def _cycle(self) -> dict:
         s = self.settings

@@ -407,6 +407,15 @@ class Simulation:
         if reset_springs:
             self._state.pairs.spring[:] = 0.0
 
+    def set_viscous_damping(self, rate: float) -> None:
+        """Change the background velocity damping rate γ (1/time) between steps (0: pure NVE)."""
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate >= 0):
+            raise fail("viscous_damping", rate, "must be a non-negative rate (1/time)")
+        if rate:
+            backends.get(self.backend).require("viscous_damping", "viscous_damping", rate)
+        self.viscous_damping = float(rate)
+        self._keep = math.exp(-self.viscous_damping * self.dt)
+
     def kinetic_energy(self) -> float:
         """Σ ½ m v² + ½ I ω² (with this packing's inertia)."""
         s = self._state
