@@ -85,3 +85,59 @@ def test_the_parser_sees_top_level_and_in_function_imports():
 
 def test_no_import_cycles():
     assert cycles(import_graph()) == []
+
+
+def _private_uses(path: Path, here: str, modules: dict) -> list[str]:
+    """``from M import _name`` and ``alias._name`` (alias an imported jamstress module) in one source file, where
+    M lies outside the file's own package: (name, M) for each."""
+    tree = ast.parse(path.read_text(), str(path))
+    found, aliases = [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = here.split(".")[:len(here.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target.split(".")[0] != "jamstress":
+                continue
+            for alias in node.names:
+                sub = f"{target}.{alias.name}"
+                if sub in modules:
+                    aliases[alias.asname or alias.name] = sub
+                elif alias.name.startswith("_") and not alias.name.startswith("__"):
+                    found.append((alias.name, target))
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.split(".")[0] == "jamstress" and alias.asname:
+                    aliases[alias.asname] = alias.name
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases
+                and node.attr.startswith("_") and not node.attr.startswith("__")):
+            found.append((node.attr, aliases[node.value.id]))
+    # a private name is private to its module, or to its subpackage (jamstress.stress, jamstress.io.lammps, …),
+    # whose modules may share it; the top-level package is no such scope
+    packages = {name for name, (_, package) in modules.items() if package}
+
+    def scope(target):
+        return target if target in packages else target.rsplit(".", 1)[0]
+
+    return [f"{name} from {target}" for name, target in found
+            if scope(target) == "jamstress" or not (here + ".").startswith(scope(target) + ".")]
+
+
+def test_no_module_uses_a_private_name_of_another_package():
+    """``_private`` names (not modules) cross no package boundary: ``from jamstress.analysis import _x`` in
+    jamstress.ensemble fails, ``from .dump import _parse`` inside jamstress.io.lammps does not. Tests may."""
+    modules = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+        package = parts[-1] == "__init__"
+        modules[".".join(parts[:-1] if package else parts)] = (path, package)
+    bad = {}
+    for name, (path, package) in modules.items():
+        here = name if package else name.rsplit(".", 1)[0]
+        uses = _private_uses(path, here, modules)
+        if uses:
+            bad[name] = uses
+    assert bad == {}

@@ -193,7 +193,7 @@ def _cross(a, b):
 
 
 def test_force_balance_reports_residuals(truth):
-    fb = jio.force_balance(truth)
+    fb = js.stress.force_balance(truth)
     # naive per-particle sums
     net = np.zeros((truth.n, 2))
     tq = np.zeros(truth.n)
@@ -218,10 +218,10 @@ def test_force_balance_reports_residuals(truth):
     # a disk squeezed between two walls is balanced; a single tangential push has relative residual 1 and torque f r
     two = js.Packing(box=(2.0, 1.0), positions=[[0.5, 0.5]], radii=[0.5], periodic=False,
                      wall_contacts=js.WallContacts(i=[0, 0], point=[[0.0, 0.5], [1.0, 0.5]], force=[[3.0, 0.0], [-3.0, 0.0]]))
-    b2 = jio.force_balance(two)
+    b2 = js.stress.force_balance(two)
     assert np.all(b2.net_force == 0) and b2.relative[0] == 0 and b2.net_torque[0] == 0
     one = two.replace(wall_contacts=js.WallContacts(i=[0], point=[[0.0, 0.5]], force=[[0.0, 2.0]]))
-    b1 = jio.force_balance(one)
+    b1 = js.stress.force_balance(one)
     assert b1.relative[0] == 1.0 and b1.net_torque[0] == pytest.approx(-1.0)
 
 
@@ -230,7 +230,7 @@ def test_import_commands_record_force_balance(tmp_path, truth):
     out = commands.import_pegs(tmp_path / "solved.mat", tmp_path / "p.h5", frame=pegs_frame(truth))
     p = js.Packing.load(out)
     assert not p.periodic and len(p.wall_contacts) == len(truth.wall_contacts)
-    assert p.metadata["force_balance"] == jio.force_balance(p).summary()
+    assert p.metadata["force_balance"] == js.stress.force_balance(p).summary()
     jio.write_experiment_csv(truth, tmp_path / "a.csv", tmp_path / "b.csv")
     q = js.Packing.load(commands.import_csv(tmp_path / "a.csv", tmp_path / "q.h5", contacts=tmp_path / "b.csv"))
     assert_same_packing(p, q)

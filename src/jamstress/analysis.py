@@ -39,27 +39,18 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
 from .errors import JamstressError, fail
+from .provenance import git_commit
 
 DEFAULTS = {"n_max": 64, "n_bins": 16, "tol": 1e-10, "check_n_max": 16, "n_circles": 2000, "n_radii": 8,
             "window": "tukey", "taper": 0.5, "seed": 0}
 SPECTRUM_FIELDS = ("k", "k_lo", "k_hi", "S", "stderr", "counts")
 VARIANCE_FIELDS = ("R", "V", "stderr", "truncation")
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True,
-                             timeout=5)
-        return out.stdout.strip() if out.returncode == 0 else "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def _load(paths):
@@ -211,7 +202,7 @@ def analyze(inputs, output, *, n_max: int = DEFAULTS["n_max"], radii=None, n_bin
             f.attrs["input_metadata"] = json.dumps([pk.metadata for pk in packings], default=str)
             f.attrs["parameters"] = json.dumps(params)
             f.attrs["code_version"] = __version__
-            f.attrs["git_commit"] = _git_commit()
+            f.attrs["git_commit"] = git_commit()
             f.attrs["n_samples"] = len(paths)
             if walled:
                 f.attrs["regions"] = json.dumps([r.as_tuple() for r in regions])

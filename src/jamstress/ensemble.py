@@ -37,11 +37,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import backends, interrupts
 from ._version import __version__
-from .analysis import _git_commit
 from .config import ModelConfig, PackingConfig, one_line
 from .errors import JamstressError, fail
 from .h5 import load_metadata
 from .packing import Packing
+from .provenance import git_commit
 from .protocols import CompressSettings, Compressor, check_settings_on
 
 MANIFEST = "manifest.json"
@@ -162,7 +162,7 @@ def save_sample(result, spec: EnsembleSpec, index: int, paths: dict) -> dict:
     compression summary."""
     result.packing = result.packing.replace(metadata={**result.packing.metadata, "ensemble": {
         "protocol": spec.protocol, "index": index, "seed": sample_seed(spec.master_seed, index),
-        "master_seed": spec.master_seed, "git_commit": _git_commit()}})
+        "master_seed": spec.master_seed, "git_commit": git_commit()}})
     paths["file"].parent.mkdir(parents=True, exist_ok=True)
     result.save(paths["file"])
     paths["checkpoint"].unlink(missing_ok=True)

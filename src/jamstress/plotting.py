@@ -183,7 +183,7 @@ def force_chains(packing, ax=None, threshold="mean", *, max_width: float = 3.0, 
 
 
 # ---------------------------------------------------------------------------- spectra, variance
-def _guide(ax, x, y, power, label, anchor=0.5, factor=1.0, **kw):
+def guide_line(ax, x, y, power, label, anchor=0.5, factor=1.0, **kw):
     """A dashed line ∝ x^power through the data at the geometric position ``anchor`` of x."""
     x = np.asarray(x, float)
     y = np.asarray(y, float)
@@ -197,7 +197,9 @@ def _guide(ax, x, y, power, label, anchor=0.5, factor=1.0, **kw):
     ax.plot(xs, y0 * (xs / x0) ** power, ls="--", lw=1.0, label=label, **kw)
 
 
-def _errorbar(ax, x, y, err, label, **kw):
+def errorbar(ax, x, y, err, label, **kw):
+    """Points with error bars (a non-finite error draws none; lower bars kept above 0 for log axes), the style of
+    the plots and the report."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     e = None if err is None else np.asarray(err, float)
     if e is not None:
@@ -220,28 +222,28 @@ def log_axes(ax, xlabel: str, ylabel: str, legend_size: float = 8):
 def plot_pressure_spectrum(spectrum, ax=None, *, guide: bool = True, label: str | None = None):
     """S_P(k) with error bars on log axes and a k⁻¹ guide line (ν = 1; the paper's frictional value)."""
     ax = _axes(ax)
-    _errorbar(ax, spectrum.k, spectrum.S, spectrum.stderr, label or r"$S_P(k)$")
+    errorbar(ax, spectrum.k, spectrum.S, spectrum.stderr, label or r"$S_P(k)$")
     if guide:
-        _guide(ax, spectrum.k, spectrum.S, -1.0, r"$\propto k^{-1}$", color="0.4")
+        guide_line(ax, spectrum.k, spectrum.S, -1.0, r"$\propto k^{-1}$", color="0.4")
     return log_axes(ax, K_LABEL, r"$S_P(k) = A\langle|P_k|^2\rangle$ (force$^2$)")
 
 
 def plot_torque_spectrum(spectrum, ax=None, *, guide: bool = True, label: str | None = None):
     """S_τ(k) on log axes with a k² guide line (hyperuniform torque density)."""
     ax = _axes(ax)
-    _errorbar(ax, spectrum.k, spectrum.S, spectrum.stderr, label or r"$S_\tau(k)$", color="tab:orange")
+    errorbar(ax, spectrum.k, spectrum.S, spectrum.stderr, label or r"$S_\tau(k)$", color="tab:orange")
     if guide:
-        _guide(ax, spectrum.k, spectrum.S, 2.0, r"$\propto k^{2}$", anchor=0.2, color="0.4")
+        guide_line(ax, spectrum.k, spectrum.S, 2.0, r"$\propto k^{2}$", anchor=0.2, color="0.4")
     return log_axes(ax, K_LABEL, r"$S_\tau(k) = A\langle|T_k|^2\rangle$ (force$^2$)")
 
 
 def plot_pressure_variance(variance, ax=None, *, guides: bool = True, label: str | None = None):
     """V_P(R) on log axes with R⁻¹ (η = 1) and R⁻² (η = 2) guide lines."""
     ax = _axes(ax)
-    _errorbar(ax, variance.R, variance.V, variance.stderr, label or r"$V_P(R)$", color="tab:green")
+    errorbar(ax, variance.R, variance.V, variance.stderr, label or r"$V_P(R)$", color="tab:green")
     if guides:
-        _guide(ax, variance.R, variance.V, -1.0, r"$\propto R^{-1}$", factor=1.5, color="0.3")
-        _guide(ax, variance.R, variance.V, -2.0, r"$\propto R^{-2}$", factor=1 / 1.5, color="0.6")
+        guide_line(ax, variance.R, variance.V, -1.0, r"$\propto R^{-1}$", factor=1.5, color="0.3")
+        guide_line(ax, variance.R, variance.V, -2.0, r"$\propto R^{-2}$", factor=1 / 1.5, color="0.6")
     return log_axes(ax, R_LABEL, r"$V_P(R)$ (force$^2$/length$^2$)")
 
 

@@ -132,7 +132,7 @@ class CompressionResult:
         with atomic_h5(path) as f:
             f.attrs["kind"] = "packing"
             write_packing_group(f, self.packing.to_record(), self.model.to_dict(), meta)
-            _write_log(f, self.log)
+            write_log(f, self.log)
         return Path(path)
 
 
@@ -181,7 +181,8 @@ def compression_result(packing: Packing, model: HertzMindlin, settings: Compress
     return CompressionResult(packing=packing, model=model, settings=settings, log=log, summary=summary)
 
 
-def _write_log(f, log: dict) -> None:
+def write_log(f, log: dict) -> None:
+    """The per-cycle log (LOG_FIELDS) as the group ``compression_log`` of the open HDF5 file ``f``."""
     g = f.create_group("compression_log")
     for name in LOG_FIELDS:
         g.create_dataset(name, data=np.asarray(log[name]))
@@ -247,7 +248,7 @@ class Compressor:
             g.attrs["settings"] = self.settings.model_dump_json()
             g.attrs["target_model"] = json.dumps(self.model.to_dict())
             g.attrs["state"] = json.dumps(state)
-            _write_log(f, self.log)
+            write_log(f, self.log)
 
         return self.sim.save(path, extra=extra)
 

@@ -173,17 +173,17 @@ def write_figures(figdir: Path, analyses: dict, table: dict, first_packings: dic
                                   (axes[2], "torque_spectrum", "k")):
             obj = res[name]
             y_field = "V" if name == "pressure_variance" else "S"
-            plotting._errorbar(ax, getattr(obj, field_x), _scaled(obj, y_field, p2), _scaled(obj, "stderr", p2),
+            plotting.errorbar(ax, getattr(obj, field_x), _scaled(obj, y_field, p2), _scaled(obj, "stderr", p2),
                                f"{proto} ({n_of(proto)})", color=color)
     ref = analyses[fr]
     p2 = table[fr]["pressure"][0] ** 2
-    plotting._guide(axes[0], ref["pressure_spectrum"].k, _scaled(ref["pressure_spectrum"], "S", p2), -1.0,
+    plotting.guide_line(axes[0], ref["pressure_spectrum"].k, _scaled(ref["pressure_spectrum"], "S", p2), -1.0,
                     r"$\propto k^{-1}$", color="0.4")
-    plotting._guide(axes[1], ref["pressure_variance"].R, _scaled(ref["pressure_variance"], "V", p2), -1.0,
+    plotting.guide_line(axes[1], ref["pressure_variance"].R, _scaled(ref["pressure_variance"], "V", p2), -1.0,
                     r"$\propto R^{-1}$", factor=1.5, color="0.3")
-    plotting._guide(axes[1], ref["pressure_variance"].R, _scaled(ref["pressure_variance"], "V", p2), -2.0,
+    plotting.guide_line(axes[1], ref["pressure_variance"].R, _scaled(ref["pressure_variance"], "V", p2), -2.0,
                     r"$\propto R^{-2}$", factor=1 / 1.5, color="0.6")
-    plotting._guide(axes[2], ref["torque_spectrum"].k, _scaled(ref["torque_spectrum"], "S", p2), 2.0,
+    plotting.guide_line(axes[2], ref["torque_spectrum"].k, _scaled(ref["torque_spectrum"], "S", p2), 2.0,
                     r"$\propto k^{2}$", anchor=0.2, color="0.4")
     labels = ((plotting.K_LABEL, r"$S_P(k)/\langle P\rangle^2$ (length$^2$)", "(a) pressure spectrum"),
               (plotting.R_LABEL, r"$V_P(R)/\langle P\rangle^2$", "(b) pressure variance"),

@@ -3,7 +3,6 @@
 Schema and conventions: docs/experimental_schema.md.
 """
 
-from ..stress._checks import ForceBalance, force_balance  # moved to the analysis checks; kept here for old callers
 from .experiment import (read_experiment, read_experiment_csv, read_experiment_h5,
                          read_pegs, write_experiment_csv, write_experiment_h5)
 from .lammps import (PAIR_COLUMN_NAMES, DumpFrame, LammpsData, iter_lammps_dump, lammps_input_snippet, mass_file_for,
@@ -11,7 +10,7 @@ from .lammps import (PAIR_COLUMN_NAMES, DumpFrame, LammpsData, iter_lammps_dump,
                      write_spring_history)
 
 __all__ = [
-    "DumpFrame", "ForceBalance", "LammpsData", "PAIR_COLUMN_NAMES", "force_balance", "iter_lammps_dump",
+    "DumpFrame", "LammpsData", "PAIR_COLUMN_NAMES", "iter_lammps_dump",
     "lammps_input_snippet", "mass_file_for", "read_dump_frames", "read_experiment", "read_experiment_csv",
     "read_experiment_h5", "read_lammps", "read_lammps_data", "read_pegs", "read_spring_history", "write_experiment_csv",
     "write_experiment_h5", "write_lammps_data", "write_spring_history",

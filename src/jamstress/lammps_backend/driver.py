@@ -48,7 +48,7 @@ from ..errors import JamstressError, fail
 from ..h5 import atomic_h5, open_jamstress
 from ..model import HertzMindlin
 from ..packing import Contacts, Packing
-from ..protocols import LOG_FIELDS, CompressionResult, CompressSettings, _write_log, progress_row
+from ..protocols import LOG_FIELDS, CompressionResult, CompressSettings, write_log, progress_row
 from ..simulation import Simulation
 from .library import open_lammps
 
@@ -234,7 +234,7 @@ class LammpsCompressor:
             g.attrs["settings"] = self.settings.model_dump_json()
             g.attrs["target_model"] = json.dumps(self.model.to_dict())
             g.attrs["state"] = json.dumps(self._state())
-            _write_log(f, self.log)
+            write_log(f, self.log)
             f.create_dataset("lammps_restart", data=np.frombuffer(Path(restart).read_bytes(), dtype=np.uint8))
 
     @classmethod
