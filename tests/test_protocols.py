@@ -233,5 +233,5 @@ def test_viscous_damping_until_jamming_switches_off_exactly_at_jamming():
     assert np.array_equal(switched.log["pressure"][:k], damped.log["pressure"][:k])
     assert not np.array_equal(switched.log["pressure"][k:k + 3], damped.log["pressure"][k:k + 3])
     assert runner.sim.viscous_damping == 0.0 and switched.summary["relaxed"]
-    with pytest.raises(js.JamstressError, match="viscous_damping_until_jamming needs a viscous_damping > 0"):
+    with pytest.raises(js.JamstressError, match=r"^viscous_damping_until_jamming = True: needs a viscous_damping > 0"):
         js.compress(start, js.HertzMindlin(), "frictional", viscous_damping_until_jamming=True, **FAST)

@@ -131,8 +131,8 @@ def compress(
     quiet: bool = typer.Option(False, help="no live progress display"),
 ):
     """Prepare a jammed packing: random dilute start, compress/relax cycles to the target pressure."""
-    from . import Packing
-    from .config import RunConfig, load_run_config, one_line
+    from .config import RunConfig, load_run_config
+    from .errors import one_line
     from .protocols import Compressor
 
     overrides = {"packing": {k: v for k, v in dict(n=n, seed=seed, packing_fraction=packing_fraction).items() if v is not None},
@@ -162,9 +162,7 @@ def compress(
 
         if resume and not ckpt.exists():
             raise JamstressError(f"{ckpt}: no checkpoint to resume from")
-        start = None if resume else Packing.random(n=cfg.packing.n, packing_fraction=cfg.packing.packing_fraction,
-                                                   seed=cfg.packing.seed, radii=cfg.packing.radii,
-                                                   fractions=cfg.packing.fractions)
+        start = None if resume else cfg.packing.build()
         with CompressProgress(quiet or world_rank() != 0) as progress:
             result = compress_lammps(start, None if resume else cfg.model.build(), None if resume else cfg.compress,
                                      ranks=ranks, checkpoint=ckpt, checkpoint_interval=cfg.checkpoint_interval,
@@ -182,9 +180,7 @@ def compress(
                     raise JamstressError(f"{ckpt}: no checkpoint to resume from")
                 runner = Compressor.resume(ckpt, checkpoint_interval=cfg.checkpoint_interval, progress=progress)
             else:
-                p = Packing.random(n=cfg.packing.n, packing_fraction=cfg.packing.packing_fraction,
-                                   seed=cfg.packing.seed, radii=cfg.packing.radii, fractions=cfg.packing.fractions)
-                runner = Compressor(p, cfg.model.build(), cfg.compress, checkpoint=ckpt,
+                runner = Compressor(cfg.packing.build(), cfg.model.build(), cfg.compress, checkpoint=ckpt,
                                     checkpoint_interval=cfg.checkpoint_interval, progress=progress)
             result = runner.run()
         result.save(out)

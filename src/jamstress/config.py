@@ -9,8 +9,9 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_serializer, model_validator
 
-from .errors import JamstressError, fail
+from .errors import JamstressError, one_line
 from .model import HertzMindlin
+from .packing import Packing
 from .protocols import CompressSettings
 
 
@@ -23,6 +24,11 @@ class PackingConfig(BaseModel):
     seed: int = 1
     radii: tuple[float, float] = (0.35, 0.49)
     fractions: tuple[float, float] = (0.5, 0.5)
+
+    def build(self, seed: int | None = None) -> Packing:
+        """The random contact-free start (``Packing.random``); ``seed`` replaces the configured one."""
+        return Packing.random(n=self.n, packing_fraction=self.packing_fraction, seed=self.seed if seed is None else seed,
+                              radii=self.radii, fractions=self.fractions)
 
 
 class _ModelConfigBase(BaseModel):
@@ -61,18 +67,6 @@ class RunConfig(BaseModel):
     packing: PackingConfig = PackingConfig()
     model: ModelConfig = ModelConfig()
     compress: CompressSettings = CompressSettings()
-
-
-def one_line(exc: ValidationError, source: str = "") -> JamstressError:
-    """The first pydantic error as ``source: key = value: message``."""
-    err = exc.errors()[0]
-    key = ".".join(str(x) for x in err["loc"])
-    own = err.get("ctx", {}).get("error")
-    if isinstance(own, JamstressError):  # a model's own check (HertzMindlin): it names its field already
-        e = JamstressError(f"{key}.{own}" if key else str(own))
-    else:
-        e = fail(key or "config", err.get("input"), err["msg"])
-    return JamstressError(f"{source}: {e}") if source else e
 
 
 def load_run_config(path, overrides: dict | None = None) -> RunConfig:

@@ -37,10 +37,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import backends, interrupts
 from ._version import __version__
-from .config import ModelConfig, PackingConfig, one_line
-from .errors import JamstressError, fail
+from .config import ModelConfig, PackingConfig
+from .errors import JamstressError, fail, one_line
 from .h5 import load_metadata
-from .packing import Packing
 from .provenance import git_commit
 from .protocols import CompressSettings, Compressor, check_settings_on
 
@@ -150,9 +149,7 @@ def _compress_sample(spec: EnsembleSpec, index: int, paths: dict, backend: str) 
 def sample_start(spec: EnsembleSpec, index: int):
     """(dilute start, compress settings) of sample ``index``."""
     seed = sample_seed(spec.master_seed, index)
-    pc = spec.packing
-    packing = Packing.random(n=pc.n, packing_fraction=pc.packing_fraction, seed=seed, radii=pc.radii,
-                             fractions=pc.fractions)
+    packing = spec.packing.build(seed)
     return packing, spec.compress.model_copy(update={"seed": seed})
 
 

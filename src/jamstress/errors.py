@@ -17,3 +17,16 @@ def fail(field: str, value, why: str) -> "JamstressError":
     if len(text) > 60:
         text = text[:57] + "..."
     return JamstressError(f"{field} = {text}: {why}")
+
+
+def one_line(exc, source: str = "", default_key: str = "config") -> "JamstressError":
+    """The first error of a pydantic ``ValidationError`` as ``[source: ]key = value: message``; a check that
+    raised a JamstressError itself (it names its field) keeps its own words, behind the key path."""
+    err = exc.errors()[0]
+    key = ".".join(str(x) for x in err["loc"])
+    own = err.get("ctx", {}).get("error")
+    if isinstance(own, JamstressError):
+        e = JamstressError(f"{key}.{own}" if key else str(own))
+    else:
+        e = fail(key or default_key, err.get("input"), err["msg"])
+    return JamstressError(f"{source}: {e}") if source else e

@@ -43,7 +43,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from . import backends, interrupts
-from .errors import JamstressError, fail
+from .errors import JamstressError, fail, one_line
 from .h5 import atomic_h5, open_jamstress, write_packing_group
 from .model import HertzMindlin
 from .packing import Packing
@@ -89,7 +89,7 @@ class CompressSettings(BaseModel):
     @model_validator(mode="after")
     def _damping_to_switch_off(self):
         if self.viscous_damping_until_jamming and self.viscous_damping == 0.0:
-            raise ValueError("viscous_damping_until_jamming needs a viscous_damping > 0 to switch off")
+            raise fail("viscous_damping_until_jamming", True, "needs a viscous_damping > 0 to switch off")
         return self
 
 
@@ -110,10 +110,7 @@ def settings_from(**kwargs) -> CompressSettings:
     try:
         return CompressSettings(**kwargs)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        key = ".".join(str(x) for x in err["loc"]) or "settings"
-        value = err.get("input")
-        raise fail(key, value, err["msg"]) from None
+        raise one_line(exc, default_key="settings") from None
 
 
 @dataclass
