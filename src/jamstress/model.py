@@ -41,9 +41,12 @@ class HertzMindlin:
     ``restitution`` = e, so a head-on collision rebounds with e at every impact speed;
     ``gamma_n`` is not used, ``gamma_t`` must stay None, and the tangential damping is
     ``x_gamma_t`` times the normal one (None: 0.5, as gran/hertz/history's NULL;
-    ``tangential_damping=False``: 0). ``kt`` keeps its meaning (F_t = −k_t √(δR*) ξ − …). ``lever_arm`` selects the lever arms used for the slip velocity and the torque:
-    "seed" (|r_ij|/2 for both disks: angular momentum exact, the seed paper's τ_ij), "lammps"
-    (R_i, R_j), "contact" (R_i − δ/2, R_j − δ/2, as LIGGGHTS).
+    ``tangential_damping=False``: 0). ``kt`` keeps its meaning (F_t = −k_t √(δR*) ξ − …).
+
+    ``lever_arm`` selects the lever arms used for the slip velocity and the torque: "seed" (|r_ij|/2
+    for both disks: angular momentum exact, the seed paper's τ_ij), "lammps" (R_i, R_j; the
+    restitution family: R_i − δ/2 for the torque, as pair granular), "contact" (R_i − δ/2, R_j − δ/2,
+    as LIGGGHTS).
 
     Defaults are documented choices (the paper's k_n, γ_n are in PRB 103, 054110, not known here):
     kn = 2e5, γ_n = 5000 (a strongly damped Hertz contact, fast quasi-static relaxation),
