@@ -36,16 +36,15 @@ class Simulation:
     packing : initial state; its ``contacts.spring`` (if any) seeds the tangential history
     model   : HertzMindlin;  dt : time step (warns above the documented stability bound)
     skin    : Verlet skin (default 0.3 × smallest radius)
-    threads : numba threads (default 1: on the dense N = 16000 benchmark 2 threads measured slower than 1,
-              0.67x against 0.84-0.88x LAMMPS before the engine sorted and 0.41x against 1.25x after, on 2 cores);
-              1 selects serial kernels without threading overhead; results do not depend on it
+    threads : numba threads (default 1, measured the faster on 2 cores: docs/benchmarks.md); 1 selects
+              serial kernels without threading overhead; results do not depend on it
     viscous_damping : rate γ (1/time) of a background velocity damping: after every step
               v ← v e^{−γ dt}, ω ← ω e^{−γ dt} (a splitting of dv/dt = F/m − γ v); forces stay the
               contact forces, so relaxation criteria keep their meaning; 0 (default): pure NVE
     active_window : serial engine only (default ACTIVE_WINDOW): every this many steps, pick the
               particles that may touch a neighbor within the window; while fewer than half do,
               evaluate only their pairs and move the others ballistically (exact: the same bits as
-              0, which evaluates every pair every step); 4–7× faster in a cold gas (bench_gas.py)
+              0, which evaluates every pair every step); faster in a cold gas (docs/benchmarks.md)
     sort    : "once" (default): sort at construction; "auto": also again at the start of a ``run``
               once the mean index distance of listed pairs has grown RESORT_SPREAD-fold since the
               last sort (disks have mixed; the GPU's device-side protocol never renumbers, so its

@@ -12,7 +12,8 @@ per-atom variable reduced by ``compute reduce max``). ``pre no`` keeps one conti
 state is gathered: max |F|, |τ|, kinetic energy from LAMMPS' arrays; pressure, Z, Z_mech and
 rattlers by jamstress from the positions and the half-step velocities that LAMMPS' last force
 evaluation used (v − dt/2 F/m), so the same contact virial as the numba engine's; the sliding
-fraction from LAMMPS' own tangential forces (``compute pair/local``).
+fraction from LAMMPS' own tangential forces (``compute pair/local``; none under pair granular, whose
+``single()`` would rewrite the history it reads: ``_sliding_and_due``).
 
 Hand-overs (LAMMPS needs a setup after each: a force evaluation with full-step velocities and no
 history increment). Checkpoints (at cycle ends, every ``checkpoint_interval`` seconds by rank 0's
@@ -25,8 +26,8 @@ statistically, not step for step (tests/test_lammps_backend.py states the tolera
 switch (frictionless-until-jamming) replaces the pair style (``pair_style none``, then μ): LAMMPS
 starts a new, zero history. The final state is handed to jamstress with its springs: after a setup
 (``run 0``, every velocity full-step), the springs are solved from LAMMPS' tangential forces
-(``compute pair/local p1 p2`` = −√(δR*)(k_t ξ + m_eff γ_t v_t,rel), capped), and the final packing's
-contact forces are recomputed from them by jamstress (equal to LAMMPS' to rounding).
+(``compute pair/local p1 p2``, inverted by ``contact_law.spring_from_force`` for either damping family),
+and the final packing's contact forces are recomputed from them by jamstress (equal to LAMMPS' to rounding).
 """
 
 from __future__ import annotations
