@@ -47,7 +47,8 @@ def _assert_relaxed_by_the_naive_reference(result, path, tol=1e-7):
 
 
 def test_a_lever_arm_lammps_does_not_have_is_a_one_line_error():
-    with pytest.raises(js.JamstressError, match=r"^lever_arm = 'seed': .*lammps") as err:
+    with pytest.raises(js.JamstressError,
+                       match=r"^model.lever_arm = 'seed': the lammps backend implements lever arms lammps") as err:
         js.compress(_dense_start(n=20), js.HertzMindlin(), backend="lammps")
     assert "\n" not in str(err.value)
 
@@ -197,5 +198,5 @@ def test_cli_lammps_backend_with_another_lever_arm_is_one_line_and_status_2(tmp_
                                    "--out", str(tmp_path / "p.h5")])
     assert res.exit_code == 2
     lines = [x for x in res.output.splitlines() if x.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: lever_arm = 'seed'")
+    assert len(lines) == 1 and lines[0].startswith("error: model.lever_arm = 'seed'")
     assert not (tmp_path / "p.h5").exists()

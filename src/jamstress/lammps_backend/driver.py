@@ -36,20 +36,20 @@ import ctypes
 import json
 import signal
 import math
-import os
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .. import interrupts
+from .. import backends, interrupts
 from ..contact_law import LEVER_LAMMPS, spring_from_force
 from ..errors import JamstressError, fail
 from ..h5 import atomic_h5, open_jamstress
 from ..model import HertzMindlin
 from ..packing import Contacts, Packing
-from ..protocols import LOG_FIELDS, CompressionResult, CompressSettings, write_log, progress_row
+from ..io.lammps import read_dump_frames, write_lammps_data
+from ..protocols import LOG_FIELDS, CompressionResult, CompressSettings, check_settings_on, progress_row, write_log
 from ..simulation import Simulation
 from .library import open_lammps
 
@@ -62,11 +62,11 @@ FIXES_AFTER_PAIR = ("fix deform all deform 1 x variable v_dlx v_zero y variable 
 
 
 def check_inputs(packing: Packing, model: HertzMindlin, settings: CompressSettings) -> None:
-    """One-line errors for what the LAMMPS backend cannot run."""
-    if model.lever_arm != "lammps":
-        raise fail("lever_arm", model.lever_arm, 'the lammps backend has LAMMPS\' lever arm only: use lever_arm="lammps"')
-    if settings.viscous_damping:
-        raise fail("viscous_damping", settings.viscous_damping, "not available on the lammps backend (pure NVE)")
+    """One-line errors for what the LAMMPS backend cannot run: the registry's (lever arms, capabilities),
+    then the packing's."""
+    lammps = backends.get("lammps")
+    lammps.require_lever_arm(model.lever_arm)
+    check_settings_on("lammps", settings)
     if packing is None:
         return
     if not packing.periodic:
@@ -118,8 +118,8 @@ class LammpsCompressor:
 
     def _start(self, packing: Packing) -> None:
         data = self._path("start.data")
-        if self.rank == 0:
-            _write_data(data, packing)
+        if self.rank == 0:  # LAMMPS ids 1..N in packing order: the gathered arrays come back in that order
+            write_lammps_data(packing.replace(ids=np.arange(1, packing.n + 1)), data)
         self.lmp.commands_list(["units lj", "atom_style sphere", "dimension 2", "boundary p p p",
                                 "comm_modify vel yes", f"read_data {data}",
                                 f"set type * density/disc {_r(packing.density)}",
@@ -473,7 +473,8 @@ class LammpsCompressor:
         self.lmp.command(f"write_dump all local {dump} c_pp[1] c_pp[2] c_pl[3] c_pl[4] "
                          "modify format float %.17g")
         self.lmp.gather_atoms("rmass", 1, 1)  # an MPI_Allreduce: rank 0 has written the file when it returns
-        pairs = _read_local_dump(dump)
+        frame = next(read_dump_frames(dump))  # one frame: patom1 patom2 and LAMMPS' tangential force (fx, fy)
+        pairs = (np.stack([frame.column(c) for c in frame.columns], axis=1) if frame.count else np.zeros((0, 4)))
         model = self.model.with_mu(self.mu)
         contacts = self._springs(pairs, s, model)
         sim = Simulation(self._packing(s, s["v"], s["w"], contacts), model, self.settings.dt, skin=self.skin,
@@ -525,28 +526,3 @@ class LammpsCompressor:
 
     def close(self) -> None:
         self.lmp.close()
-
-
-def _write_data(path: str, packing: Packing) -> None:
-    """LAMMPS data file (atom_style sphere, 2D, ids 1..N in packing order, repr numbers: exact)."""
-    n = packing.n
-    lx, ly = packing.box
-    lines = ["LAMMPS data file written by jamstress.lammps_backend", "", f"{n} atoms", "1 atom types", "",
-             f"0.0 {_r(lx)} xlo xhi", f"0.0 {_r(ly)} ylo yhi", "-0.5 0.5 zlo zhi", "", "Atoms # sphere", ""]
-    lines += [f"{k + 1} 1 {_r(2 * packing.radii[k])} 1.0 {_r(packing.positions[k, 0])} {_r(packing.positions[k, 1])} 0.0"
-              for k in range(n)]
-    lines += ["", "Velocities", ""]
-    lines += [f"{k + 1} {_r(packing.velocities[k, 0])} {_r(packing.velocities[k, 1])} 0.0 0.0 0.0 "
-              f"{_r(packing.omegas[k])}" for k in range(n)]
-    tmp = f"{path}.tmp"
-    Path(tmp).write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
-
-
-def _read_local_dump(path: str) -> np.ndarray:
-    """The rows of a one-frame ``write_dump … local`` file, shape (n_rows, n_columns)."""
-    lines = Path(path).read_text().splitlines()
-    start = next(k for k, line in enumerate(lines) if line.startswith("ITEM: ENTRIES")) + 1
-    if start >= len(lines):
-        return np.zeros((0, 4))
-    return np.loadtxt(lines[start:], ndmin=2)
