@@ -15,31 +15,45 @@ import jamstress
 PACKAGE = Path(jamstress.__file__).parent
 
 
-def import_graph() -> dict:
-    """{module: set of jamstress modules it imports} for every module under src/jamstress."""
+def source_modules() -> dict:
+    """{dotted name: (path, is a package)} for every module under src/jamstress."""
     modules = {}
     for path in PACKAGE.rglob("*.py"):
         parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
         package = parts[-1] == "__init__"
         modules[".".join(parts[:-1] if package else parts)] = (path, package)
+    return modules
+
+
+def import_target(node: ast.ImportFrom, here: str) -> str:
+    """The module a ``from … import`` statement in package ``here`` names (relative levels resolved)."""
+    if node.level:
+        base = here.split(".")[:len(here.split(".")) - node.level + 1]
+        return ".".join(base + ([node.module] if node.module else []))
+    return node.module or ""
+
+
+def jamstress_imports(tree, here: str):
+    """(target module, alias) of every ``from jamstress… import`` name in ``tree``; (name, None) for ``import``."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            target = import_target(node, here)
+            if target.split(".")[0] == "jamstress":
+                yield from ((target, alias) for alias in node.names)
+        elif isinstance(node, ast.Import):
+            yield from ((a.name, None) for a in node.names if a.name.split(".")[0] == "jamstress")
+
+
+def import_graph() -> dict:
+    """{module: set of jamstress modules it imports} for every module under src/jamstress."""
+    modules = source_modules()
     graph = {}
     for name, (path, package) in modules.items():
         here = name if package else name.rsplit(".", 1)[0]
         edges = set()
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base = here.split(".")[:len(here.split(".")) - node.level + 1]
-                    target = ".".join(base + ([node.module] if node.module else []))
-                else:
-                    target = node.module or ""
-                if target.split(".")[0] != "jamstress":
-                    continue
-                for alias in node.names:
-                    sub = f"{target}.{alias.name}"
-                    edges.add(sub if sub in modules else target)
-            elif isinstance(node, ast.Import):
-                edges.update(a.name for a in node.names if a.name.split(".")[0] == "jamstress")
+        for target, alias in jamstress_imports(ast.parse(path.read_text(), str(path)), here):
+            sub = target if alias is None else f"{target}.{alias.name}"
+            edges.add(sub if sub in modules else target)
         edges.discard(name)
         graph[name] = edges
     return graph
@@ -92,25 +106,14 @@ def _private_uses(path: Path, here: str, modules: dict) -> list[str]:
     M lies outside the file's own package: (name, M) for each."""
     tree = ast.parse(path.read_text(), str(path))
     found, aliases = [], {}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = here.split(".")[:len(here.split(".")) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ""
-            if target.split(".")[0] != "jamstress":
-                continue
-            for alias in node.names:
-                sub = f"{target}.{alias.name}"
-                if sub in modules:
-                    aliases[alias.asname or alias.name] = sub
-                elif alias.name.startswith("_") and not alias.name.startswith("__"):
-                    found.append((alias.name, target))
-        elif isinstance(node, ast.Import):
-            for alias in node.names:
-                if alias.name.split(".")[0] == "jamstress" and alias.asname:
-                    aliases[alias.asname] = alias.name
+    for target, alias in jamstress_imports(tree, here):
+        if alias is None:
+            continue  # ``import jamstress.x`` binds the top-level name only
+        sub = f"{target}.{alias.name}"
+        if sub in modules:
+            aliases[alias.asname or alias.name] = sub
+        elif alias.name.startswith("_") and not alias.name.startswith("__"):
+            found.append((alias.name, target))
     for node in ast.walk(tree):
         if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases
                 and node.attr.startswith("_") and not node.attr.startswith("__")):
@@ -129,11 +132,7 @@ def _private_uses(path: Path, here: str, modules: dict) -> list[str]:
 def test_no_module_uses_a_private_name_of_another_package():
     """``_private`` names (not modules) cross no package boundary: ``from jamstress.analysis import _x`` in
     jamstress.ensemble fails, ``from .dump import _parse`` inside jamstress.io.lammps does not. Tests may."""
-    modules = {}
-    for path in PACKAGE.rglob("*.py"):
-        parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
-        package = parts[-1] == "__init__"
-        modules[".".join(parts[:-1] if package else parts)] = (path, package)
+    modules = source_modules()
     bad = {}
     for name, (path, package) in modules.items():
         here = name if package else name.rsplit(".", 1)[0]
