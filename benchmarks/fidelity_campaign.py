@@ -143,8 +143,9 @@ def report() -> Path:
     lines = ["# The fidelity campaign: φ_J(μ) on the paper's rung", "",
              "Frictional protocol, the paper's rung (strain step 2e-5, every |F|, |τ| < 1e-7, P = 72), dt 1e-4, "
              "k_n 2e5, the scaling preset's dilute start (φ 0.5, master seed 1). φ_J: the first relaxed state with P > 1e-4. "
-             "Mean ± standard error over samples (their number in brackets). Every number comes from the per-sample "
-             "records in `docs/fidelity.json` (`python benchmarks/fidelity_campaign.py report`).", ""]
+             "Mean ± standard error over samples (their number in brackets). The cost is MD steps and wall time of "
+             "one sample on one core of a 2-core machine shared with other work (niced). Every number comes from "
+             "the per-sample records in `docs/fidelity.json` (`python benchmarks/fidelity_campaign.py report`).", ""]
     for n in sorted({c["n"] for c in CELLS.values()}):
         rows = []
         for mu in (0.0, 0.1, 0.5, 1.0):
