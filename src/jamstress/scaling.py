@@ -269,11 +269,7 @@ def _ensemble(entry: dict) -> tuple[dict, dict]:
     # V_P: within-sample variances plus the sample-to-sample spread of the box pressure
     R = np.asarray(a["radii"])
     within = np.array([s["vp"]["within"] for s in samples], dtype=float).reshape(-1, R.size)
-    x0 = np.array([s["vp"]["mean"] for s in samples])
-    offsets = np.repeat((x0 - x0.mean())[:, None], R.size, axis=1)
-    contrib = within + offsets**2
-    V = contrib.mean(axis=0)
-    Ve = contrib.std(axis=0, ddof=1) / math.sqrt(len(samples)) if len(samples) >= 2 else np.full(R.size, np.nan)
+    V, Ve, contrib, offsets = st.combine_samples(within, np.array([s["vp"]["mean"] for s in samples]))
     out["vp"] = {"R": _nan_to_none(R), "V": _nan_to_none(V), "V_err": _nan_to_none(Ve),
                  "V_over_P2": _nan_to_none(V / P2), "V_over_P2_err": _nan_to_none(Ve / P2)}
     out["eta"] = out["eta_err"] = None

@@ -18,7 +18,7 @@ from ._circles import chord_fractions, circle_averages, disk_window
 from ._geometry import ContactGeometry, box_stress, contact_geometry, net_forces, net_torques, pressure
 from ._spectra import (CrossSpectrum, Isotropy, Spectrum, cross_spectrum, density_fields,
                        pressure_spectrum, spectrum_isotropy, torque_spectrum)
-from ._variance import Variance, pressure_variance, torque_variance
+from ._variance import Variance, combine_samples, pressure_variance, torque_variance
 from ._walled import (DEFAULT_MARGIN_DIAMETERS, Region, analysis_region, split_segments, window_1d,
                       windowed_fields)
 from . import synthetic
@@ -26,7 +26,7 @@ from . import synthetic
 __all__ = [
     "BalanceCheck", "ContactGeometry", "ForceBalance", "force_balance", "DEFAULT_MARGIN_DIAMETERS", "Region", "analysis_region",
     "split_segments", "window_1d", "windowed_fields", "CrossSpectrum", "DecompositionCheck", "Exponent", "FitResult",
-    "Isotropy", "Spectrum", "Variance", "balance_residual", "box_stress", "chord_fractions",
+    "Isotropy", "Spectrum", "Variance", "combine_samples", "balance_residual", "box_stress", "chord_fractions",
     "circle_averages", "contact_geometry", "cross_spectrum", "decomposition", "decomposition_residual",
     "density_fields", "disk_window", "fit_eta", "fit_exponent", "fit_nu", "fourier_pressure", "fourier_stress",
     "fourier_stress_at", "fourier_torque", "gauss_legendre_error_bound", "minimum_image", "net_forces",

@@ -158,18 +158,32 @@ def _fourier_variance(plist, R, quantity, n_max, tol):
             trunc[t] = max(trunc[t], 2.0 / np.pi**2 * s_edge / (r**3 * kcut))
         per.append(v)
         mode_var.append(mv)
-    per = np.array(per)
-    x0 = np.array(x0)
-    offsets = np.repeat((x0 - x0.mean())[:, None], R.size, axis=1)
-    contrib = per + offsets**2
-    V = contrib.mean(axis=0)
-    if len(plist) >= 2:
-        err = contrib.std(axis=0, ddof=1) / np.sqrt(len(plist))
-        kind = "samples"
-    else:
+    V, err, contrib, offsets = combine_samples(np.array(per), np.array(x0))
+    kind = "samples"
+    if len(plist) < 2:
         err = np.sqrt(mode_var[0])
         kind = "modes"
     return V, err, trunc, kind, used[0], contrib, offsets
+
+
+def combine_samples(within, box_pressures):
+    """V_P(R) of an ensemble from its samples: each sample's own circle variance plus the offset of its box
+    pressure from the ensemble mean, squared (DESIGN §2.7: + Var_samples(P_0)).
+
+    within (S, R) per-sample variances, box_pressures (S,). Returns (V (R,), standard error (R,): NaN for one
+    sample, contributions (S, R), offsets (S, R)); the contributions are additive over samples, so records of
+    single samples combine into the ensemble's V exactly.
+    """
+    within = np.asarray(within, dtype=float)
+    x0 = np.asarray(box_pressures, dtype=float)
+    offsets = np.repeat((x0 - x0.mean())[:, None], within.shape[1], axis=1)
+    contrib = within + offsets**2
+    V = contrib.mean(axis=0)
+    if len(x0) >= 2:
+        err = contrib.std(axis=0, ddof=1) / np.sqrt(len(x0))
+    else:
+        err = np.full(within.shape[1], np.nan)
+    return V, err, contrib, offsets
 
 
 def _auto_nmax(box, rmin):
