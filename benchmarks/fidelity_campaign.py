@@ -81,6 +81,22 @@ def run(cell: str, samples: int, protocol: str | None) -> None:
     run_ensembles(specs(cell, samples, protocols), RUNS / cell, workers=1, progress=throttled)
 
 
+REGIMES = ("gas (φ < 0.75)", "dense gas (φ < φ_J − 0.01)", "fragile (the last 0.01 before jamming)", "jammed")
+
+
+def regime_costs(path) -> dict:
+    """Cycles and MD steps of one sample by regime of its log (REGIMES), for the cost table."""
+    from jamstress import Packing, read_compression_log
+
+    log = read_compression_log(path)
+    phi = np.asarray(log["packing_fraction"])
+    steps = np.asarray(log["md_steps"], dtype=np.int64)
+    jammed = np.asarray(log["jammed"], dtype=bool)
+    phi_j = (Packing.load(path).metadata["compression"].get("jamming") or {}).get("packing_fraction", np.inf)
+    masks = (phi < 0.75, (phi >= 0.75) & (phi < phi_j - 0.01) & ~jammed, (phi >= phi_j - 0.01) & ~jammed, jammed)
+    return {name: {"cycles": int(m.sum()), "md_steps": int(steps[m].sum())} for name, m in zip(REGIMES, masks)}
+
+
 def record() -> None:
     """Every finished, not yet recorded sample into docs/fidelity.json, under a lock (queues share the file)."""
     import fcntl
@@ -112,6 +128,7 @@ def _record_unlocked() -> None:
                 assert path == sample_paths(RUNS / cell, spec.protocol, index)["file"]
                 rec = scaling.sample_record(path, entry["analysis"])
                 rec["file"] = str(path)
+                rec["regimes"] = regime_costs(path)
                 entry["samples"][str(index)] = rec
                 print(f"recorded {entry_key}/{index:03d}: φ {rec['packing_fraction']:.5f} "
                       f"φ_J {rec['jamming_packing_fraction']} MD steps {rec['md_steps']:.3g}")
@@ -172,6 +189,16 @@ def report() -> Path:
     if not any(line.startswith("## N = ") for line in lines):
         lines.append("No sample recorded yet.")
     entries = sorted(data["cells"].values(), key=lambda e: (e["n"], e["cell"], e["protocol"]))
+    costed = [(e, r) for e in entries for r in e["samples"].values() if "regimes" in r]
+    if costed:
+        lines += ["", "## Where a sample's MD steps go", "",
+                  "MD steps per cycle and share of the sample's MD steps, by regime of its log (φ_J: the sample's own).",
+                  "", "| cell | sample | " + " | ".join(REGIMES) + " |", "|" + "---|" * (2 + len(REGIMES))]
+        for e, r in costed:
+            total = sum(v["md_steps"] for v in r["regimes"].values())
+            cells = [f"{v['md_steps'] / max(v['cycles'], 1):.3g} per cycle ({100 * v['md_steps'] / total:.0f} %)"
+                     for v in (r["regimes"][name] for name in REGIMES)]
+            lines.append(f"| {e['cell']}/{e['protocol']} | {r['index']:03d} | " + " | ".join(cells) + " |")
     if entries:
         lines += ["", "## Every scanned cell", "",
                   "The calibration targets on this rung: φ = 0.819 (frictional) and 0.846 (friction off until jamming) "
