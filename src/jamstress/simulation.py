@@ -162,7 +162,8 @@ class Simulation:
 
     def _setup(self, contacts: Contacts) -> None:
         s = self._state
-        pairs = engine.new_pair_list(s.pos, s.radii, s.box, self.skin, s.pairs, self._parallel)
+        with interrupts.around_kernels():  # it returns a NamedTuple, as run_steps (interrupts.py)
+            pairs = engine.new_pair_list(s.pos, s.radii, s.box, self.skin, s.pairs, self._parallel)
         self._state = s = s._replace(pairs=pairs)
         if len(contacts):
             self._seed_springs(contacts)
@@ -213,7 +214,8 @@ class Simulation:
         perm = spatial_order(s.pos, s.box, self._sort_cell()).astype(np.int64)  # new engine index -> old
         rank = np.empty_like(perm)
         rank[perm] = np.arange(perm.shape[0])
-        pairs = engine.renumber_pairs(s.pairs, rank)
+        with interrupts.around_kernels():
+            pairs = engine.renumber_pairs(s.pairs, rank)
         self._state = engine.EngineState(
             pos=s.pos[perm], vel=s.vel[perm], omega=s.omega[perm], force=s.force[perm], torque=s.torque[perm],
             radii=s.radii[perm], mass=s.mass[perm], kick_v=s.kick_v[perm], kick_w=s.kick_w[perm], box=s.box,
