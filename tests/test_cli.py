@@ -84,3 +84,24 @@ def test_reproduce_mu_reaches_the_model_spec_and_a_bad_value_is_one_line(tmp_pat
     assert result.exit_code == 2
     assert result.output.count("\n") == 1 and result.output.startswith("error: model.mu = -1.0: ")
     assert not (tmp_path / "r" / "runs" / "manifest.json").exists()
+
+
+def test_scaling_commit_step_commits_only_the_given_files(tmp_path):
+    """--commit is the CLI's: the records it hands over are committed, another staged file stays staged."""
+    import subprocess
+
+    from jamstress.cli import _git_commit_paths
+
+    def git(*args):
+        return subprocess.run(["git", "-C", str(tmp_path), *args], capture_output=True, text=True, check=True).stdout
+
+    git("init", "-q")
+    git("config", "user.email", "t@example.org")
+    git("config", "user.name", "t")
+    (tmp_path / "records.json").write_text("{}\n")
+    (tmp_path / "other.txt").write_text("staged\n")
+    git("add", "other.txt")
+    _git_commit_paths([tmp_path / "records.json"], "docs/scaling.json: record x")
+    assert git("log", "--format=%s") == "docs/scaling.json: record x\n"
+    assert git("show", "--name-only", "--format=", "HEAD") == "records.json\n"
+    assert git("diff", "--cached", "--name-only") == "other.txt\n"

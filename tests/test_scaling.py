@@ -387,7 +387,7 @@ def _record_slowly(runs, records, cell):
     # a slow sample analysis widens the window between reading and writing the records file
     real = scaling.sample_record
     scaling.sample_record = lambda *a: (time.sleep(1.0), real(*a))[1]
-    scaling.record_and_commit(runs, records, [cell], commit=False)
+    scaling.record_and_commit(runs, records, [cell], commit=None)
 
 
 def test_record_only_records_finished_samples_and_writes_the_report_even_when_nothing_is_new(tmp_path):

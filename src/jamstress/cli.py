@@ -235,6 +235,30 @@ class EnsembleProgress:
         self.live.update("\n".join(lines))
 
 
+def _git_commit_paths(paths: list, message: str, retries: int = 10) -> None:
+    """``git add`` + ``git commit -- paths`` in the repository of the first path (only these files are committed;
+    other staged changes stay staged); retried while another git holds the index lock. The scaling campaign's
+    ``--commit``: committing is this CLI step's, never the library's."""
+    import subprocess
+
+    names = [str(Path(p).resolve()) for p in paths]
+    repo = str(Path(names[0]).parent)
+    for attempt in range(retries):
+        add = subprocess.run(["git", "-C", repo, "add", "--", *names], capture_output=True, text=True)
+        if add.returncode == 0:
+            done = subprocess.run(["git", "-C", repo, "commit", "-q", "-m", message, "--", *names],
+                                  capture_output=True, text=True)
+            if done.returncode == 0 or "nothing to commit" in done.stdout + done.stderr:
+                return
+            err = done.stderr
+        else:
+            err = add.stderr
+        if "index.lock" not in err:
+            raise JamstressError(f"git commit of {names[0]} failed: {err.strip()}")
+        time.sleep(3.0 * (attempt + 1))
+    raise JamstressError(f"git commit of {names[0]}: the index stayed locked")
+
+
 def _command_line() -> str:
     import shlex
 
@@ -323,7 +347,8 @@ def reproduce(
         from .scaling import reproduce_scaling
 
         reproduce_scaling(out, records=records, cell=cell, protocol=protocol, sample_range=sample_range,
-                          samples=samples, commit=commit, record_only=record_only, rerecord_samples=rerecord,
+                          samples=samples, commit=_git_commit_paths if commit else None, record_only=record_only,
+                          rerecord_samples=rerecord,
                           quiet=quiet,
                           overrides={"n": n, "mu": mu, "kn": kn, "gamma_n": gamma_n, "damping": damping,
                                      "restitution": restitution, "dt": dt, "workers": workers,

@@ -36,7 +36,6 @@ import fcntl
 import json
 import math
 import os
-import subprocess
 import time
 from pathlib import Path
 from typing import Callable
@@ -47,6 +46,8 @@ from .errors import JamstressError, fail
 from .report import PAPER
 
 RECORDS_VERSION = 1
+# commit(paths, message): what records the samples in version control (the CLI passes a git commit)
+Committer = Callable[[list, str], None]
 PROTOCOL_NAMES = ("frictional", "frictionless-until-jamming")
 MASTER_SEED = 1
 START_PACKING_FRACTION = 0.5
@@ -401,30 +402,6 @@ def _same_up_to_roundoff(a, b, rel: float = 1e-12) -> bool:
     return a == b
 
 
-def commit_paths(records, others, message: str, retries: int = 10) -> bool:
-    """``git add`` + ``git commit -- <records and others>`` in the records file's repository (only these files
-    are committed; other staged changes stay staged). Retries while another git holds the index lock."""
-    records = Path(records).resolve()
-    repo = records.parent
-    names = [str(Path(p).resolve()) for p in (records, *others)]
-    for attempt in range(retries):
-        add = subprocess.run(["git", "-C", str(repo), "add", "--", *names], capture_output=True, text=True)
-        if add.returncode == 0:
-            done = subprocess.run(["git", "-C", str(repo), "commit", "-q", "-m", message, "--", *names],
-                                  capture_output=True, text=True)
-            if done.returncode == 0:
-                return True
-            if "nothing to commit" in done.stdout + done.stderr or "no changes added" in done.stdout:
-                return False
-            err = done.stderr
-        else:
-            err = add.stderr
-        if "index.lock" not in err:
-            raise JamstressError(f"git commit of {records} failed: {err.strip()}")
-        time.sleep(3.0 * (attempt + 1))
-    raise JamstressError(f"git commit of {records}: the index stayed locked")
-
-
 def _commit_message(records, new: list[str]) -> str:
     data = load_records(records)
     lines = []
@@ -442,19 +419,20 @@ def _report_files(md: Path) -> list[Path]:
     return [md, *sorted((md.parent / "figures").glob("scaling_*.png"))]
 
 
-def record_and_commit(runs, records, cells=None, commit: bool = True, out_label: str | None = None,
+def record_and_commit(runs, records, cells=None, commit: Committer | None = None, out_label: str | None = None,
                       report_always: bool = False) -> tuple[list[str], Path | None]:
     """``record``; when there are new samples (or ``report_always``), regenerate the report next to the records
-    (``write_report``) and, with ``commit``, git-commit records, report and figures; all under ``records_lock``.
-    Returns the new sample keys and the report written (None when none was)."""
+    (``write_report``) and hand records, report and figures with a message to ``commit`` (the CLI's git commit;
+    the library runs no git), all under ``records_lock``. Returns the new sample keys and the report written
+    (None when none was)."""
     md = None
     with records_lock(records):
         new = record(runs, records, cells, out_label)
         if new or report_always:
             md = write_report(records, runs=runs)
-            if commit:
-                commit_paths(records, _report_files(md), _commit_message(records, new) if new
-                             else "docs/scaling.md: report regenerated from the records")
+            if commit is not None:
+                commit([Path(records), *_report_files(md)], _commit_message(records, new) if new
+                       else "docs/scaling.md: report regenerated from the records")
     return new, md
 
 
@@ -473,7 +451,7 @@ def parse_range(text: str | None) -> tuple[int, int] | None:
 
 
 def run_campaign(out, records=None, *, cell: str | None = None, protocol: str | None = None,
-                 sample_range: tuple[int, int] | None = None, samples: int | None = None, commit: bool = False,
+                 sample_range: tuple[int, int] | None = None, samples: int | None = None, commit: Committer | None = None,
                  workers: int = 1, threads: int = 1, checkpoint_interval: float = 300.0,
                  log: Callable[[str], None] | None = None,
                  progress: Callable[[dict], None] | None = None) -> None:
@@ -548,7 +526,7 @@ def recorded_wall_time(records, cell: str) -> float | None:
     return float(np.median(times)) if times else None
 
 
-def _record_logged(out: Path, records, cell: str, commit: bool, log) -> None:
+def _record_logged(out: Path, records, cell: str, commit: Committer | None, log) -> None:
     """record_and_commit while samples run: a failure is logged (the samples go on; record later)."""
     try:
         new, _ = record_and_commit(out / "runs", records, [cell], commit, str(out))
@@ -560,7 +538,7 @@ def _record_logged(out: Path, records, cell: str, commit: bool, log) -> None:
         log(f"recorded {', '.join(new)}")
 
 
-def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, int], commit: bool = False,
+def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, int], commit: Committer | None = None,
              log=None) -> list[str]:
     """Run samples ``sample_range`` of one cell and protocol afresh into ``out`` and replace their records in
     ``records`` (after an engine change that alters bits on purpose); other samples keep their records."""
@@ -590,14 +568,15 @@ def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, in
         entry["ensemble"] = ensemble_from_records(entry)
         save_records(records, data)
         md = write_report(records)
-        if commit:
-            commit_paths(records, _report_files(md),
-                         _commit_message(records, done).replace(": record ", ": re-record ", 1))
+        if commit is not None:
+            commit([Path(records), *_report_files(md)],
+                   _commit_message(records, done).replace(": record ", ": re-record ", 1))
     return done
 
 
 def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_range=None, samples=None,
-                      commit=False, record_only=False, rerecord_samples=False, quiet=False, overrides=None) -> Path:
+                      commit: Committer | None = None, record_only=False, rerecord_samples=False, quiet=False,
+                      overrides=None) -> Path:
     """``jamstress reproduce --preset scaling``: run (or resume) the plan or one cell, record every finished
     sample into ``records`` (default ``out/scaling.json``), then write the report from the records.
     ``rerecord_samples``: run ``cell``/``protocol``/``sample_range`` afresh and replace their records (``rerecord``)."""
