@@ -167,18 +167,18 @@ def test_report_flags_a_rung_whose_packing_fraction_differs_beyond_two_sigma(tmp
     assert quadrature["eta"] == math.hypot(fr["eta_err"], fl["eta_err"]) != err
     nu, nu_err, nu_sigma = d1600["nu"]
     assert sigma == delta / err and nu == fr["nu"] - fl["nu"] and nu_err == paired["nu"]
-    assert (f"| 1600 | {scaling._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | {quadrature['nu']:.2g} | "
-            f"{scaling._fmt(delta, err, 3)} | {sigma:+.1f} | {quadrature['eta']:.2g} |") in md
+    assert (f"| 1600 | {scaling.report._fmt(nu, nu_err, 3)} | {nu_sigma:+.1f} | {quadrature['nu']:.2g} | "
+            f"{scaling.report._fmt(delta, err, 3)} | {sigma:+.1f} | {quadrature['eta']:.2g} |") in md
     # the trend table: one row per protocol and exponent and per contrast, then the verdict from the contrasts
     trends = scaling.q2_trends(scaling.ladder(data))
     assert [t["label"] for t in trends][-2:] == ["Δν (frictional − frictionless)", "Δη (frictional − frictionless)"]
     for t in trends:
-        assert f"| {t['label']} | {scaling._trend_cell(t['all'])} | {scaling._trend_cell(t['large'])} |" in md
+        assert f"| {t['label']} | {scaling.report._trend_cell(t['all'])} | {scaling.report._trend_cell(t['large'])} |" in md
     assert "**Q2 verdict (so far):** " + scaling.q2_verdict(trends) in md
-    assert scaling._so_far(data, "Q2") == " (so far)"  # the PLAN wants 8 samples at N = 1600; this has 4
+    assert scaling.report._so_far(data, "Q2") == " (so far)"  # the PLAN wants 8 samples at N = 1600; this has 4
     full = {"entries": {scaling.entry_key(cell, p): {"samples": [{}] * n} for cell, n in scaling.PLAN
                         for p in scaling.PROTOCOL_NAMES}}
-    assert scaling._so_far(full, "Q1") == scaling._so_far(full, "Q2") == ""
+    assert scaling.report._so_far(full, "Q1") == scaling.report._so_far(full, "Q2") == ""
 
 
 def test_report_lists_unfinished_samples_with_progress_except_those_the_records_hold(tmp_path):
@@ -225,9 +225,9 @@ def test_an_n_with_fit_errors_only_is_marked_and_left_out_of_the_trend(tmp_path)
     assert all(t["all"]["n_values"] == [1600, 3200] for t in trends)
     d6400 = scaling.protocol_differences(lad)[-1]
     assert d6400["n"] == 6400 and d6400["jackknife"] == {"nu": False, "eta": False}
-    assert f"| 6400 | {scaling._fmt(*d6400['nu'][:2], 3)} | {d6400['nu'][2]:+.1f} (fit) |" in md
+    assert f"| 6400 | {scaling.report._fmt(*d6400['nu'][:2], 3)} | {d6400['nu'][2]:+.1f} (fit) |" in md
     e6400 = lad["frictional"][-1][1]["ensemble"]
-    assert f"{scaling._fmt(e6400['nu'], e6400['nu_err'], 3)} (fit) |" in md
+    assert f"{scaling.report._fmt(e6400['nu'], e6400['nu_err'], 3)} (fit) |" in md
     assert "| quantity | slope over N = 1600, 3200 (jackknife errors) |" in md
 
 
@@ -248,7 +248,7 @@ def test_paired_jackknife_cancels_what_both_protocols_share_and_needs_the_same_s
     loo = scaling.leave_one_out_exponents(fr)
     assert loo["indices"] == [0, 1, 2, 3, 4]
     for name in ("nu", "eta"):
-        assert scaling._jackknife(loo[name]) == pytest.approx(fr["ensemble"][f"{name}_err"], rel=1e-12)
+        assert scaling.statistics._jackknife(loo[name]) == pytest.approx(fr["ensemble"][f"{name}_err"], rel=1e-12)
     lad = {"frictional": [(1600, fr)], "frictionless-until-jamming": [(1600, fl)]}
     (d,) = scaling.protocol_differences(lad)
     for name in ("nu", "eta"):
@@ -260,7 +260,7 @@ def test_paired_jackknife_cancels_what_both_protocols_share_and_needs_the_same_s
     (d,) = scaling.protocol_differences(lad)
     assert d["paired"] == {"nu": False, "eta": False}
     assert d["nu"][1] == d["quadrature"]["nu"] == math.hypot(fr["ensemble"]["nu_err"], fl["ensemble"]["nu_err"])
-    assert scaling._difference_cells(d, "nu").startswith(f"{scaling._fmt(*d['nu'][:2], 3)} (q) | ")
+    assert scaling.report._difference_cells(d, "nu").startswith(f"{scaling.report._fmt(*d['nu'][:2], 3)} (q) | ")
 
 
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
@@ -282,7 +282,7 @@ def test_recorded_n400_sample_rerun_with_its_command_gives_its_phi_bit_for_bit(t
     entry = scaling.load_records(RECORDS)["entries"][scaling.entry_key(cell, protocol)]
     rec = next(s for s in entry["samples"] if s["index"] == index)
     command = scaling.cell_command(cell, str(tmp_path), protocol, (index, index + 1))
-    src = Path(scaling.__file__).resolve().parents[1]
+    src = Path(scaling.__file__).resolve().parents[2]  # the src directory of the jamstress that runs
     done = subprocess.run([sys.executable, "-m", "jamstress.cli", *shlex.split(command)[1:]], capture_output=True,
                           text=True, env={**__import__("os").environ, "PYTHONPATH": str(src)})
     assert done.returncode == 0, done.stderr[-2000:]
@@ -442,13 +442,13 @@ def test_trend_slope_and_error_match_numpy_polyfit_and_scatter_beyond_the_errors
     x = np.log(n)
     for y, scaled in ((0.1 + 0.2 * x + np.array([0.01, -0.02, 0.01, 0.0]), False),  # χ²/dof < 1: errors as given
                       (0.1 + 0.2 * x + np.array([0.2, -0.3, 0.25, -0.1]), True)):  # χ²/dof ≫ 1: scaled
-        t = scaling._trend(list(zip(n, y, err)))
+        t = scaling.report._trend(list(zip(n, y, err)))
         coef, cov = np.polyfit(x, y, 1, w=1 / err, cov=True if scaled else "unscaled")
         assert math.isclose(t["slope_per_ln_n"], coef[0], rel_tol=1e-10)
         assert math.isclose(t["err"], math.sqrt(cov[0, 0]), rel_tol=1e-10)
         assert t["dof"] == 2 and (t["chi2"] > 2) == scaled
-    assert scaling._trend([(400, 1.0, 0.1)]) is None  # one N: no slope
-    assert scaling._trend([(400, 1.0, 0.1), (1600, 2.0, None)]) is None  # a point without an error is left out
+    assert scaling.report._trend([(400, 1.0, 0.1)]) is None  # one N: no slope
+    assert scaling.report._trend([(400, 1.0, 0.1), (1600, 2.0, None)]) is None  # a point without an error is left out
 
 
 def test_the_equivalent_rung_is_the_fastest_within_two_sigma_in_every_quantity_of_both_protocols():
