@@ -26,6 +26,12 @@ photoelastic_app = typer.Typer(no_args_is_help=True, help="Photoelastic images: 
 app.add_typer(photoelastic_app, name="photoelastic")
 
 
+# the damping family's options, the same in every command that builds a model (docs/damping.md)
+DAMPING_OPTION = typer.Option(None, help="viscoelastic (gran/hertz/history, the default) | coeff_restitution "
+                              "(pair granular; needs --restitution); docs/damping.md")
+RESTITUTION_OPTION = typer.Option(None, help="coefficient of restitution e of damping coeff_restitution")
+
+
 def user_errors(fn):
     """Turn a JamstressError into ``error: <one line>`` on stderr and exit status 2 (no traceback);
     print warnings as ``warning: <message>`` lines."""
@@ -116,10 +122,8 @@ def compress(
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance on every |F|, |τ| [1e-7, paper]"),
     mu: Optional[float] = typer.Option(None, help="friction coefficient [0.5]"),
-    damping: Optional[str] = typer.Option(None, help="viscoelastic (gran/hertz/history) | coeff_restitution "
-                                          "(pair granular; needs --restitution) [viscoelastic]; docs/damping.md"),
-    restitution: Optional[float] = typer.Option(None, help="coefficient of restitution e of damping "
-                                                "coeff_restitution"),
+    damping: Optional[str] = DAMPING_OPTION,
+    restitution: Optional[float] = RESTITUTION_OPTION,
     viscous_damping: Optional[float] = typer.Option(None, help="velocity damping rate γ, v × e^(−γ dt) per step [0: pure NVE, paper]"),
     config: Optional[Path] = typer.Option(None, help="TOML run file (tables packing, model, compress)"),
     checkpoint: Optional[Path] = typer.Option(None, help="checkpoint file [<out>.ckpt.h5]"),
@@ -315,10 +319,8 @@ def reproduce(
     mu: Optional[float] = typer.Option(None, help="friction coefficient μ [preset]"),
     kn: Optional[float] = typer.Option(None, help="Hertz normal stiffness (LAMMPS Kn) [preset]"),
     gamma_n: Optional[float] = typer.Option(None, help="normal damping (LAMMPS gamma_n) [preset]"),
-    damping: Optional[str] = typer.Option(None, help="viscoelastic | coeff_restitution (needs --restitution) "
-                                          "[preset]; docs/damping.md"),
-    restitution: Optional[float] = typer.Option(None, help="coefficient of restitution e of damping "
-                                                "coeff_restitution"),
+    damping: Optional[str] = DAMPING_OPTION,
+    restitution: Optional[float] = RESTITUTION_OPTION,
     dt: Optional[float] = typer.Option(None, help="MD time step [preset]"),
     master_seed: int = typer.Option(1, help="seed from which every sample's seed is derived"),
     workers: Optional[int] = typer.Option(None, help="samples run at once [all cores]"),

@@ -246,6 +246,14 @@ class Manifest:
 INTERRUPTED = "interrupted"  # pool.result's error for a sample stopped by a signal: pending again, no attempt used
 
 
+def _outcome(future):
+    """(summary, None) of a finished sample, or (None, INTERRUPTED) when a signal stopped it; other errors raise."""
+    try:
+        return future.result(), None
+    except interrupts.Interrupted:
+        return None, INTERRUPTED
+
+
 def _worker_signals() -> None:
     """A local worker ignores SIGINT (the driver passes signals on as SIGTERM) and records SIGTERM while idle."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -289,9 +297,7 @@ class _LocalPool:
         from concurrent.futures.process import BrokenProcessPool
 
         try:
-            return future.result(), None
-        except interrupts.Interrupted:
-            return None, INTERRUPTED
+            return _outcome(future)
         except BrokenProcessPool:
             self.pool.shutdown(wait=False, cancel_futures=True)
             self._start()
@@ -342,9 +348,7 @@ class _DaskPool:
 
     def result(self, future):
         try:
-            return future.result(), None
-        except interrupts.Interrupted:
-            return None, INTERRUPTED
+            return _outcome(future)
         except Exception as exc:  # noqa: BLE001 - reported in the manifest, retried
             if type(exc).__name__ == "CancelledError":
                 return None, INTERRUPTED
