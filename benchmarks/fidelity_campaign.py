@@ -126,6 +126,7 @@ def _record_unlocked() -> None:
             for path in found:
                 index = int(path.stem.split("_")[1])
                 if str(index) in entry["samples"]:
+                    entry["samples"][str(index)].setdefault("regimes", regime_costs(path))  # records of older runs
                     continue
                 assert path == sample_paths(RUNS / cell, spec.protocol, index)["file"]
                 rec = scaling.sample_record(path, entry["analysis"])
