@@ -272,4 +272,10 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from jamstress.interrupts import Interrupted
+
+    try:
+        sys.exit(main())
+    except Interrupted as stop:  # SIGINT / SIGTERM: the running sample checkpointed; rerun the command to resume
+        print(f"interrupted by {stop.name}: {stop.detail}; rerun the same command to resume", flush=True)
+        sys.exit(stop.exit_status)
