@@ -55,3 +55,30 @@ def test_inverting_the_forward_law_gives_back_its_spring(lever, mu, damping):
     # another lever arm's inversion is wrong by far more than round-off (the spins matter)
     other = spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, KN, KT, damp_n, damp_t, (lever + 1) % 3, family)
     assert np.abs(other - spring).max() > 1e-4 * scale
+
+
+def _head_on_restitution(model, speed, dt=1e-4, radius=0.35):
+    """−v_n(after)/v_n(before) of two equal disks colliding head-on without spin."""
+    import jamstress as js
+
+    gap = 0.25 * speed * dt
+    x = np.array([[10.0 - radius - gap, 10.0], [10.0 + radius + gap, 10.0]])
+    p = js.Packing(box=(20.0, 20.0), positions=x, radii=np.full(2, radius),
+                   velocities=np.array([[0.5 * speed, 0.0], [-0.5 * speed, 0.0]]))
+    sim = js.Simulation(p, model, dt=dt, check_dt=False, sort="off")
+    chunk = 10
+    while not (sim.positions[1, 0] - sim.positions[0, 0] > 2 * radius and sim.velocities[1, 0] > sim.velocities[0, 0]):
+        sim.run(chunk)
+        chunk = min(10 * chunk, 100_000)
+    return (sim.velocities[1, 0] - sim.velocities[0, 0]) / speed
+
+
+@pytest.mark.parametrize("e", [0.1, 0.3, 0.7])
+def test_restitution_family_rebounds_with_e_at_every_impact_speed(e):
+    """The restitution family's point (DESIGN §2.2b): a head-on collision's restitution is e from v = 1e-1 to
+    1e-5 (to the time step's resolution), while the viscoelastic family's rises toward 1 as the impact slows."""
+    model = HertzMindlin(damping="coeff_restitution", restitution=e, mu=0.0)
+    measured = [_head_on_restitution(model, v) for v in (1e-1, 1e-3, 1e-5)]
+    assert np.allclose(measured, e, atol=3e-3), measured
+    viscoelastic = [_head_on_restitution(HertzMindlin(gamma_n=5e4, mu=0.0), v) for v in (1e-3, 1e-5)]
+    assert viscoelastic[1] > viscoelastic[0] + 0.2  # 0.07 → 0.38 (docs/restitution.md)
