@@ -1,5 +1,7 @@
 """The command line: a small compress run end to end, config validation, one-line errors."""
 
+from pathlib import Path
+
 import pytest
 from typer.testing import CliRunner
 
@@ -66,7 +68,9 @@ def test_reproduce_with_an_unknown_backend_is_one_line_and_runs_nothing(tmp_path
 
 
 @pytest.mark.parametrize("args, error", [
-    (["--preset", "huge"], "error: preset = 'huge': expected one of quick, paper, scaling"),
+    (["--preset", "huge"], "error: preset = 'huge': expected one of quick, paper (the scaling campaign: jamstress "
+                           "scaling run)"),
+    (["--preset", "scaling"], "error: preset = 'scaling': the scaling campaign is `jamstress scaling run`"),
     (["--backend", "gpu"], "error: backend = 'gpu'"),
     (["--damping", "coeff_restitution"], "error: model.restitution = None"),
     (["--restitution", "0.3"], "error: model.restitution = 0.3: only the restitution damping"),
@@ -105,3 +109,17 @@ def test_scaling_commit_step_commits_only_the_given_files(tmp_path):
     assert git("log", "--format=%s") == "docs/scaling.json: record x\n"
     assert git("show", "--name-only", "--format=", "HEAD") == "records.json\n"
     assert git("diff", "--cached", "--name-only") == "other.txt\n"
+
+
+def test_scaling_commands_report_from_records_and_refuse_a_bad_cell_in_one_line(tmp_path):
+    """`jamstress scaling report` writes the campaign's report from a records file alone; a bad cell is one line."""
+    import shutil
+
+    records = tmp_path / "scaling.json"
+    shutil.copy(Path(__file__).resolve().parents[1] / "docs" / "scaling.json", records)
+    result = runner.invoke(app, ["scaling", "report", "--records", str(records)])
+    assert result.exit_code == 0, result.output
+    md = (tmp_path / "scaling.md").read_text()
+    assert md.startswith("# The scaling campaign") and "jamstress scaling run --out runs/scaling" in md
+    bad = runner.invoke(app, ["scaling", "run", "--cell", "n5-bogus", "--out", str(tmp_path / "runs")])
+    assert bad.exit_code == 2 and bad.output.count("\n") == 1 and bad.output.startswith("error: cell = 'n5-bogus'")

@@ -265,8 +265,8 @@ def test_paired_jackknife_cancels_what_both_protocols_share_and_needs_the_same_s
 
 # The recorded sample that the bitwise test reruns: the cheapest N = 400 sample of the campaign.
 # When an engine change alters bits on purpose, re-record it (one command, then commit docs/scaling.*):
-#   jamstress reproduce --preset scaling --cell n400-r3e-4 --protocol frictional --sample-range 0:1 \
-#       --out /tmp/rerecord --records docs/scaling.json --rerecord
+#   jamstress scaling rerecord --cell n400-r3e-4 --protocol frictional --sample-range 0:1 \
+#       --out /tmp/rerecord --records docs/scaling.json
 # It reruns a whole compression (8.1e6 MD steps, about 2-7 min on one shared core), so it is a validation test:
 #   python -m pytest -m validation tests/test_scaling.py
 RERUN = ("n400-r3e-4", "frictional", 0)
@@ -340,7 +340,7 @@ def test_record_reads_finished_sample_files_once_and_refuses_other_settings(tmp_
     assert rec["jamming_packing_fraction"] == 0.80 and rec["file"] == "n400-r3e-4/frictional/sample_001.h5"
     assert rec["pressure"] == st.pressure(packing)
     assert (entry["strain_step"], entry["max_relax_steps"], entry["force_tol"], entry["dt"]) == (3e-4, 20000, 1e-6, 1e-4)
-    assert entry["command"] == f"jamstress reproduce --preset scaling --cell n400-r3e-4 --out {tmp_path}"
+    assert entry["command"] == f"jamstress scaling run --cell n400-r3e-4 --out {tmp_path}"
     assert entry["ensemble"]["packing_fraction"] == [0.82, None]
     entry["compress"]["strain_step"] = 1e-3  # records made with other settings are not extended
     scaling.save_records(records, data)

@@ -193,6 +193,69 @@ def compress(
     _summary_line(out, result.summary)
 
 
+scaling_app = typer.Typer(no_args_is_help=True, help="The scaling campaign (docs/scaling.md): run its cells, record "
+                          "finished samples into the records file, write the report from the records alone.")
+app.add_typer(scaling_app, name="scaling")
+SCALING_OUT = typer.Option(Path("runs/scaling"), "--out", "-o", help="campaign directory (runs/<cell>/…)")
+SCALING_RECORDS = typer.Option(None, help="records file to update [OUT/scaling.json]")
+SCALING_COMMIT = typer.Option(False, help="git-commit records, report and figures after every recorded sample")
+
+
+@scaling_app.command("run")
+@user_errors
+def scaling_run(
+    out: Path = SCALING_OUT,
+    records: Optional[Path] = SCALING_RECORDS,
+    cell: Optional[str] = typer.Option(None, help="one cell (e.g. n400-r3e-4) [the whole plan]"),
+    protocol: Optional[str] = typer.Option(None, help="one protocol of the cell [both]"),
+    sample_range: Optional[str] = typer.Option(None, help="samples first:end of the cell [0:plan]"),
+    samples: Optional[int] = typer.Option(None, help="samples per protocol of the cell [plan]"),
+    workers: int = typer.Option(1, help="samples run at once"),
+    commit: bool = SCALING_COMMIT,
+    quiet: bool = typer.Option(False, help="no progress lines"),
+):
+    """Run (or resume) the plan or one cell; every finished sample is recorded, the report rewritten."""
+    from .scaling import reproduce_scaling
+
+    reproduce_scaling(out, records=records, cell=cell, protocol=protocol, sample_range=sample_range, samples=samples,
+                      commit=_git_commit_paths if commit else None, quiet=quiet, overrides={"workers": workers})
+
+
+@scaling_app.command("record")
+@user_errors
+def scaling_record(out: Path = SCALING_OUT, records: Optional[Path] = SCALING_RECORDS,
+                   cell: Optional[str] = typer.Option(None, help="only this cell [every cell]"),
+                   commit: bool = SCALING_COMMIT):
+    """Record every finished, unrecorded sample of OUT into the records file, then write the report."""
+    from .scaling import reproduce_scaling
+
+    reproduce_scaling(out, records=records, cell=cell, record_only=True, commit=_git_commit_paths if commit else None,
+                      quiet=True)
+
+
+@scaling_app.command("rerecord")
+@user_errors
+def scaling_rerecord(out: Path = SCALING_OUT, records: Optional[Path] = SCALING_RECORDS,
+                     cell: str = typer.Option(..., help="the cell"), protocol: str = typer.Option(..., help="its protocol"),
+                     sample_range: str = typer.Option(..., help="samples first:end"), commit: bool = SCALING_COMMIT):
+    """Run the given samples afresh into OUT (an empty directory) and replace their records."""
+    from .scaling import reproduce_scaling
+
+    reproduce_scaling(out, records=records, cell=cell, protocol=protocol, sample_range=sample_range,
+                      rerecord_samples=True, commit=_git_commit_paths if commit else None, quiet=True)
+
+
+@scaling_app.command("report")
+@user_errors
+def scaling_report(records: Path = typer.Option(Path("docs/scaling.json"), help="the records file")):
+    """Write the report (next to the records: scaling.md and figures/) from the records alone."""
+    from .scaling import write_report
+
+    if not records.exists():
+        raise fail("records", str(records), "no such records file")
+    typer.echo(write_report(records))
+
+
 def _summary_line(out: Path, s: dict) -> None:
     jam = s["jamming"].get("packing_fraction")
     typer.echo(f"{out}: {s['protocol']} φ = {s['packing_fraction']:.4f} P = {s['pressure']:.4g} Z = {s['z']:.3f} "
@@ -312,8 +375,8 @@ def ensemble(
 @user_errors
 def reproduce(
     out: Path = typer.Option(Path("report"), "--out", "-o", help="report directory (runs/, analysis/, index.html)"),
-    preset: str = typer.Option("quick", help="quick (≤ 20 min on 2 cores) | paper (N = 16000, long) | scaling "
-                               "(the size/protocol campaign, docs/scaling.md)"),
+    preset: str = typer.Option("quick", help="quick (≤ 20 min on 2 cores) | paper (N = 16000, long); the scaling "
+                               "campaign is `jamstress scaling run`"),
     samples: Optional[int] = typer.Option(None, help="samples per protocol [preset]"),
     n: Optional[int] = typer.Option(None, help="disks per sample [preset]"),
     mu: Optional[float] = typer.Option(None, help="friction coefficient μ [preset]"),
@@ -328,35 +391,16 @@ def reproduce(
     backend: str = typer.Option("numba", help="numba (CPU workers) | cuda (all samples as one GPU batch; "
                                 "preset paper)"),
     quiet: bool = typer.Option(False, help="no live progress display"),
-    cell: Optional[str] = typer.Option(None, help="scaling: run one cell (e.g. n400-r3e-4) [the whole plan]"),
-    protocol: Optional[str] = typer.Option(None, help="scaling: one protocol of the cell [both]"),
-    sample_range: Optional[str] = typer.Option(None, help="scaling: samples first:end of the cell [0:plan]"),
-    records: Optional[Path] = typer.Option(None, help="scaling: records file to update [OUT/scaling.json]"),
-    commit: bool = typer.Option(False, help="scaling: git-commit the records file after every recorded sample"),
-    record_only: bool = typer.Option(False, help="scaling: only record finished samples and write the report"),
-    rerecord: bool = typer.Option(False, help="scaling: run --cell/--protocol/--sample-range afresh into OUT and "
-                                  "replace their records in --records"),
 ):
-    """The paper's result in one command: both protocols, analysis, figures 1–6 and a report.
-    ``--preset scaling``: the scaling campaign (jamstress.scaling), one worker unless --workers, records per sample."""
+    """The paper's result in one command: both protocols, analysis, figures 1–6 and a report."""
     from .reproduce import PRESETS, preset_parameters, specs_from
     from .reproduce import reproduce as run
 
-    presets = (*PRESETS, "scaling")
-    if preset not in presets:
-        raise fail("preset", preset, f"expected one of {', '.join(presets)}")
     if preset == "scaling":
-        from .scaling import reproduce_scaling
-
-        reproduce_scaling(out, records=records, cell=cell, protocol=protocol, sample_range=sample_range,
-                          samples=samples, commit=_git_commit_paths if commit else None, record_only=record_only,
-                          rerecord_samples=rerecord,
-                          quiet=quiet,
-                          overrides={"n": n, "mu": mu, "kn": kn, "gamma_n": gamma_n, "damping": damping,
-                                     "restitution": restitution, "dt": dt, "workers": workers,
-                                     "scheduler": scheduler, "backend": None if backend == "numba" else backend,
-                                     "master_seed": None if master_seed == 1 else master_seed})
-        return
+        raise fail("preset", preset, "the scaling campaign is `jamstress scaling run` (docs/scaling.md)")
+    if preset not in PRESETS:
+        raise fail("preset", preset, f"expected one of {', '.join(PRESETS)} (the scaling campaign: jamstress "
+                   "scaling run)")
     # every value checked before any work or output (a bad one is a one-line error)
     from . import backends
 

@@ -1,4 +1,4 @@
-"""The scaling campaign (``jamstress reproduce --preset scaling``): protocol convergence at N = 400 (Q1)
+"""The scaling campaign (``jamstress scaling run|record|rerecord|report``): protocol convergence at N = 400 (Q1)
 and the size ladder N = 1600 … 16000 (Q2), as resumable ensembles whose per-sample results are kept
 as data (``docs/scaling.json``), so that every ensemble number can be recomputed without the packings.
 

@@ -69,7 +69,7 @@ def _cell(cell: str) -> dict:
 def cell_command(cell: str, out: str = "runs/scaling", protocol: str | None = None,
                  sample_range: tuple[int, int] | None = None) -> str:
     """The command that runs (or resumes) ``cell`` (or one protocol and sample range of it)."""
-    cmd = f"jamstress reproduce --preset scaling --cell {cell} --out {out}"
+    cmd = f"jamstress scaling run --cell {cell} --out {out}"
     if protocol is not None:
         cmd += f" --protocol {protocol}"
     if sample_range is not None:

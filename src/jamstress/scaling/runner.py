@@ -123,7 +123,7 @@ def _record_logged(out: Path, records, cell: str, commit: Committer | None, log)
         new, _ = record_and_commit(out / "runs", records, [cell], commit, str(out))
     except Exception as exc:  # noqa: BLE001 - never stop a running campaign for its bookkeeping
         if log:
-            log(f"recording failed ({type(exc).__name__}: {exc}); run --record-only later")
+            log(f"recording failed ({type(exc).__name__}: {exc}); run `jamstress scaling record` later")
         return
     if new and log:
         log(f"recorded {', '.join(new)}")
@@ -134,7 +134,7 @@ def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, in
     """Run samples ``sample_range`` of one cell and protocol afresh into ``out`` and replace their records in
     ``records`` (after an engine change that alters bits on purpose); other samples keep their records."""
     if protocol not in PROTOCOL_NAMES:
-        raise fail("protocol", protocol, f"--rerecord needs one of {', '.join(PROTOCOL_NAMES)}")
+        raise fail("protocol", protocol, f"rerecord needs one of {', '.join(PROTOCOL_NAMES)}")
     data = load_records(records)
     key = entry_key(cell, protocol)
     if key not in data["entries"]:
@@ -168,7 +168,7 @@ def rerecord(out, records, cell: str, protocol: str, sample_range: tuple[int, in
 def reproduce_scaling(out, *, records=None, cell=None, protocol=None, sample_range=None, samples=None,
                       commit: Committer | None = None, record_only=False, rerecord_samples=False, quiet=False,
                       overrides=None) -> Path:
-    """``jamstress reproduce --preset scaling``: run (or resume) the plan or one cell, record every finished
+    """``jamstress scaling run|record|rerecord``: run (or resume) the plan or one cell, record every finished
     sample into ``records`` (default ``out/scaling.json``), then write the report from the records.
     ``rerecord_samples``: run ``cell``/``protocol``/``sample_range`` afresh and replace their records (``rerecord``)."""
     out = Path(out)
