@@ -368,8 +368,8 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
     workers   : parallel samples (default: the machine's cores)
     scheduler : None (local process pool), "local" (Dask LocalCluster) or a Dask scheduler address
     retries   : attempts after a failure before a sample is marked "failed" (this run)
-    progress  : called about four times a second with {"done", "total", "failed", "running": [...], "eta_s",
-                "eta_is_lower_bound"}; "done" and "total" count the samples this call covers (``first`` on, not in
+    progress  : called about once a second, and when a sample ends, with {"done", "total", "failed", "running":
+                [...], "eta_s", "eta_is_lower_bound"}; "done" and "total" count the samples this call covers (``first`` on, not in
                 ``skip``); the ETA is a lower bound while a running sample is past the typical wall time
     backend   : a name of ``jamstress.backends``: with the capability "batching" ("cuda") all pending samples
                 run as one batch in this process; otherwise ("numba") in the workers, each sample
@@ -442,6 +442,7 @@ def _drive(pool, queue, running, manifest, by_protocol, outdir, backend, workers
     """Keep ``workers`` samples running until the queue is empty; on a pending signal submit nothing more and
     pass it on to the running samples, which checkpoint and end (their entries go back to pending)."""
     stopping = False
+    reported = 0.0  # progress once a second and whenever a sample ends; signals are looked at four times a second
     while queue or running:
         if interrupts.pending() is not None and not stopping:
             stopping = True
@@ -455,7 +456,8 @@ def _drive(pool, queue, running, manifest, by_protocol, outdir, backend, workers
             running[pool.submit(task, key)] = entry
             entry["status"] = "running"
             manifest.save()
-        for future in pool.wait_any(list(running), timeout=0.25):  # a signal is acted on within 0.25 s
+        finished = pool.wait_any(list(running), timeout=0.25)  # a signal is acted on within 0.25 s
+        for future in finished:
             if future not in running:  # lost with a dead worker below
                 continue
             entry = running.pop(future)
@@ -482,7 +484,8 @@ def _drive(pool, queue, running, manifest, by_protocol, outdir, backend, workers
                     if not stopping:
                         queue.insert(0, lost)
                 manifest.save()
-        if progress is not None:
+        if progress is not None and (finished or time.monotonic() - reported >= 1.0):
+            reported = time.monotonic()
             progress(_progress_state(manifest, outdir, scope, running.values(), queue, durations or prior,
                                      workers))
 

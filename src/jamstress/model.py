@@ -109,8 +109,6 @@ class HertzMindlin:
             if not isinstance(x, (int, float, np.floating, np.integer)) or not math.isfinite(x) or x < 0:
                 raise fail("x_gamma_t", x, "must be None or a finite number >= 0")
             object.__setattr__(self, "x_gamma_t", float(x))
-        if self.mu > 0 and self.kt == 0.0:
-            raise fail("kt", self.kt, "a frictional model (mu > 0) needs a positive tangential stiffness")
 
     @property
     def effective_kt(self) -> float:

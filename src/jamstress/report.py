@@ -299,6 +299,7 @@ def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dic
     rows = table_rows(table)
     verdicts = effect_verdicts(effect)
     settings = settings_text(parameters)
+    statements = [s for s in (_relaxation_warning(table), *verdicts) if s]  # the report's opening paragraphs
     results = {"table": table, "effect": effect, "verdicts": verdicts, "settings": settings, "command": command,
                "parameters": parameters,
                "figures": [str(p.relative_to(outdir)) for p in pngs]}
@@ -312,8 +313,7 @@ def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dic
         FIGURES[5]: "Both protocols at the same pressure, normalised by ⟨P⟩² (paper Figs. 1–3 vs 5).",
     }
     md = ["# jamstress reproduce: protocol dependence of stress correlations", "",
-          f"Command: `{command}`", "", *[line for v in filter(None, [_relaxation_warning(table), *verdicts])
-                                          for line in (v, "")], settings, "",
+          f"Command: `{command}`", "", *[line for v in statements for line in (v, "")], settings, "",
           "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
     md += ["| " + " | ".join(r) + " |" for r in rows[1:]]
     md += ["", "Errors: standard error over samples; ν: fit error, η: jackknife over samples "
@@ -331,7 +331,7 @@ def write_report(outdir, *, analyses: dict, summaries: dict, first_packings: dic
          "td,th{border:1px solid #999;padding:3px 8px}img{max-width:100%}figure{margin:1em 0}</style>",
          "</head>", "<body>", "<h1>jamstress reproduce: protocol dependence of stress correlations</h1>",
          f"<p>Command: <code>{esc(command)}</code></p>",
-         *[f"<p>{esc(v)}</p>" for v in filter(None, [_relaxation_warning(table), *verdicts])],
+         *[f"<p>{esc(v)}</p>" for v in statements],
          f"<p>{esc(settings)}</p>", "<table>",
          "<tr>" + "".join(f"<th>{esc(c)}</th>" for c in rows[0]) + "</tr>"]
     h += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in rows[1:]]

@@ -93,17 +93,12 @@ class Simulation:
         self.step = 0
         self.rebuilds = 0
         self.sparse_steps = 0  # steps that evaluated only the active particles' pairs (diagnostic)
-        if not (isinstance(viscous_damping, (int, float)) and math.isfinite(viscous_damping) and viscous_damping >= 0):
-            raise fail("viscous_damping", viscous_damping, "must be a non-negative rate (1/time)")
-        if viscous_damping:
-            backends.get(backend).require("viscous_damping", "viscous_damping", viscous_damping)
+        self.set_viscous_damping(viscous_damping)
         backends.get(backend).require_lever_arm(model.lever_arm)
-        self.viscous_damping = float(viscous_damping)
         active_window = ACTIVE_WINDOW if active_window is None else active_window
         if not (isinstance(active_window, (int, np.integer)) and active_window >= 0):
             raise fail("active_window", active_window, "must be a non-negative integer (steps)")
         self.active_window = int(active_window)
-        self._keep = math.exp(-self.viscous_damping * self.dt)
         box = np.array(packing.box, dtype=np.float64)
         positions = packing.positions.copy()
         engine.wrap_positions(positions, box)

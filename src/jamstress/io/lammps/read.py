@@ -127,9 +127,9 @@ def _reconstruct_springs(model: HertzMindlin, i, j, force, positions, velocities
     d = positions[i] - positions[j]
     if periodic:
         d = minimum_image(d, box)
+    damp_n, damp_t, damping = model.kernel_damping()
     return spring_from_force(d, velocities[i] - velocities[j], omegas[i], omegas[j], radii[i], radii[j], masses[i],
-                             masses[j], force, model.kn, kt, *model.kernel_damping()[:2], model.lever_arm_code,
-                             model.kernel_damping()[2])
+                             masses[j], force, model.kn, kt, damp_n, damp_t, model.lever_arm_code, damping)
 
 
 def _atoms_state(frame: DumpFrame):
