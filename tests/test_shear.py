@@ -12,7 +12,7 @@ import pytest
 
 import jamstress as js
 from interrupted_runs import assert_same_result, kill_at_checkpoint_cycle
-from jamstress.shearing import elastic_energy
+from jamstress.shearing import affine_bulk_modulus, elastic_energy
 
 JAMSTRESS = str(Path(sys.executable).parent / "jamstress")
 MODEL = js.HertzMindlin(mu=0.5)
@@ -54,6 +54,39 @@ def test_elastic_energy_of_two_disks_is_hertz_plus_the_mindlin_spring():
     reff = 0.5 * 0.7 / 1.2
     want = 0.4 * 2e5 * math.sqrt(reff) * delta**2.5 + 0.5 * 5e4 * math.sqrt(reff * delta) * 4e-6
     assert elastic_energy(p, model) == pytest.approx(want, rel=1e-12)
+
+
+def test_holding_the_pressure_rescales_the_area_and_keeps_every_cycle_within_the_tolerance():
+    start = _compressed().packing
+    p0 = js.stress.pressure(start)
+    r = js.shear(start, MODEL, strain_step=1e-3, max_strain=0.01, hold_pressure=p0, pressure_tolerance=0.01)
+    log, s = r.log, r.summary
+    assert np.all(np.abs(log["pressure"][1:] - p0) <= 0.01 * p0) and s["relaxed"]
+    at_constant_area = js.shear(start, MODEL, strain_step=1e-3, max_strain=0.01)
+    assert abs(at_constant_area.summary["pressure"] - p0) > 0.01 * p0  # the shear alone moves P out of the band
+    assert s["pressure_tries"] > 0 and s["hold_pressure"] == p0
+    assert not np.isclose(np.prod(r.packing.box), np.prod(start.box), rtol=1e-6)  # the area moved
+    (lx, ly), (lx0, ly0) = r.packing.box, start.box
+    np.testing.assert_allclose(0.5 * math.log(lx / ly * ly0 / lx0), s["strain"], rtol=1e-12)  # γ: rescales keep it
+
+
+def test_the_affine_bulk_modulus_is_the_derivative_of_the_hertz_pressure_under_affine_compression():
+    p = _compressed().packing
+    model = MODEL
+    c = p.contacts
+
+    def normal_pressure(eps):  # every length × (1 − ε): (1/2A) Σ k_n √R* δ^{3/2} d at the scaled positions
+        scale = 1.0 - eps
+        d = js.geometry.minimum_image((p.positions[c.i] - p.positions[c.j]) * scale, np.asarray(p.box) * scale)
+        dist = np.hypot(d[:, 0], d[:, 1])
+        ri, rj = p.radii[c.i], p.radii[c.j]
+        delta = np.maximum(ri + rj - dist, 0.0)
+        force = model.kn * np.sqrt(ri * rj / (ri + rj)) * delta**1.5
+        return np.sum(force * dist) / (2.0 * np.prod(p.box) * scale**2)
+
+    h = 1e-7
+    numeric = (normal_pressure(h) - normal_pressure(-h)) / (2 * h)
+    assert affine_bulk_modulus(p, model, normal_pressure(0.0)) == pytest.approx(numeric, rel=1e-6)
 
 
 @pytest.mark.lammps

@@ -208,12 +208,16 @@ def shear(
     force_tol: float = typer.Option(1e-7, help="relaxation tolerance on every |F|, |τ| [1e-7, paper]"),
     dt: Optional[float] = typer.Option(None, help="MD time step [the compression's, else 2e-4]"),
     max_relax_steps: int = typer.Option(2_000_000, help="cap on the MD steps of one relaxation"),
+    hold_pressure: Optional[float] = typer.Option(None, help="hold P at this value by rescaling the area after each "
+                                                  "cycle [constant area]"),
+    pressure_tolerance: float = typer.Option(0.01, help="with --hold-pressure: |P − target| / target"),
     checkpoint: Optional[Path] = typer.Option(None, help="checkpoint file [<out>.ckpt.h5]"),
     checkpoint_every: float = typer.Option(300.0, help="seconds between checkpoints"),
     resume: bool = typer.Option(False, help="continue from the checkpoint"),
     quiet: bool = typer.Option(False, help="no live progress display"),
 ):
-    """Shear a relaxed packing quasi-statically at constant area (docs/shear.md): x stretched, y compressed."""
+    """Shear a relaxed packing quasi-statically at constant area or pressure (docs/shear.md): x stretched, y
+    compressed."""
     from .h5 import load_metadata, load_model
     from .model import HertzMindlin
     from .packing import Packing
@@ -233,7 +237,8 @@ def shear(
                     raise fail("packing", str(packing), "holds no model: shear needs the packing's contact model")
                 compressed = load_metadata(packing).get("settings", {})
                 settings = shear_settings_from(max_strain=max_strain, strain_step=strain_step, force_tol=force_tol,
-                                               dt=dt or compressed.get("dt", 2e-4), max_relax_steps=max_relax_steps)
+                                               dt=dt or compressed.get("dt", 2e-4), max_relax_steps=max_relax_steps,
+                                               hold_pressure=hold_pressure, pressure_tolerance=pressure_tolerance)
                 result = Shearer(start, HertzMindlin.from_dict(model), settings, checkpoint=ckpt,
                                  checkpoint_interval=checkpoint_every, progress=progress).run()
         result.save(out)

@@ -3,7 +3,9 @@
 One cycle: (i) one MD step after which L_x is multiplied by (1 + ε) and L_y divided by (1 + ε), ε =
 ``strain_step`` (affine, as LAMMPS ``fix deform 1 x scale … y scale … remap x`` at the end of a step; the
 area is kept to rounding); (ii) NVE until every |F_i| and |τ_i| is below ``force_tol``, for at most
-``max_relax_steps``. Cycles repeat until the strain γ = ln(L_x/L_x,0) reaches ``max_strain``.
+``max_relax_steps``; (iii) with ``hold_pressure``, isotropic rescales of the area, each relaxed, until P is within
+``pressure_tolerance`` of it (``Shearer._hold_pressure``). Cycles repeat until the strain
+γ = ½ ln[(L_x/L_y)/(L_x,0/L_y,0)] = n ln(1 + ε) (= ln(L_x/L_x,0) at constant area) reaches ``max_strain``.
 
 Conventions: x is the stretched axis, y the compressed one, and ε > 0. The stress is the contact stress
 σ̄ = −(1/A) Σ_c F_c ⊗ r_c of ``stress.box_stress`` (DESIGN §2.5, tension positive, kinetic part excluded);
@@ -11,7 +13,8 @@ the log reports P = −½ tr σ̄ (> 0 in compression), the deviatoric stress (�
 stretched axis carries less compression, as pure shear with ε > 0 makes it) and σ̄_xy. The elastic energy is
 Σ_c (2/5) k_n √R* δ^{5/2} + ½ k_t √(R*δ) |ξ|² (the stored energy of both damping families' springs);
 ``energy_drop`` of a cycle is the elastic energy just after its affine step minus that after its
-relaxation, the energy the relaxation released (a plastic event where it is large).
+relaxation, the energy the relaxation released (a plastic event where it is large); with ``hold_pressure``, summed
+over the cycle's relaxations (each after its own affine rescale).
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ from .geometry import minimum_image
 from .model import HertzMindlin
 from .packing import Packing
 
+MAX_PRESSURE_TRIES = 20  # area rescales per cycle when holding the pressure
+MAX_PRESSURE_STRAIN = 1e-3  # the largest isotropic strain of one rescale (lengths × e^{∓ε})
 SHEAR_LOG_FIELDS = ("cycle", "strain", "md_steps", "packing_fraction", "pressure", "deviatoric_stress",
                     "shear_stress", "z", "sliding_fraction", "elastic_energy", "energy_drop", "kinetic_energy",
                     "max_force", "max_torque", "converged")
@@ -41,12 +46,15 @@ class ShearSettings(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     strain_step: float = Field(1e-4, gt=0, lt=0.01, description="ε: L_x × (1 + ε), L_y / (1 + ε) per cycle")
-    max_strain: float = Field(0.1, gt=0, le=2, description="stop at γ = ln(L_x/L_x0) ≥ this")
+    max_strain: float = Field(0.1, gt=0, le=2, description="stop at γ = ½ ln[(L_x/L_y)/(L_x0/L_y0)] ≥ this")
     force_tol: float = Field(1e-7, gt=0, description="paper: every |F|, |τ| < 1e-7")
     dt: float = Field(2e-4, gt=0)
     max_relax_steps: int = Field(2_000_000, gt=0, description="cap on MD steps of one relaxation")
     skin: float | None = Field(None, gt=0)
     viscous_damping: float = Field(0.0, ge=0, description="velocity damping rate γ (1/time); 0 = pure NVE")
+    hold_pressure: float | None = Field(None, gt=0, description="hold P at this value instead of the area: "
+                                        "rescale the area after each cycle's relaxation (None: constant area)")
+    pressure_tolerance: float = Field(0.01, gt=0, lt=1, description="hold_pressure: |P − target| / target")
 
 
 def shear_settings_from(**kwargs) -> ShearSettings:
@@ -57,19 +65,35 @@ def shear_settings_from(**kwargs) -> ShearSettings:
         raise one_line(exc, default_key="settings") from None
 
 
+def _contact_overlaps(packing: Packing) -> tuple:
+    """(centre distances d, overlaps δ ≥ 0, √(R* δ)) of ``packing.contacts``, from the positions (n_contacts,)."""
+    c = packing.contacts
+    d = minimum_image(packing.positions[c.i] - packing.positions[c.j], np.asarray(packing.box))
+    ri, rj = packing.radii[c.i], packing.radii[c.j]
+    distance = np.hypot(d[:, 0], d[:, 1])
+    delta = np.maximum(ri + rj - distance, 0.0)
+    return distance, delta, np.sqrt(ri * rj / (ri + rj) * delta)
+
+
 def elastic_energy(packing: Packing, model: HertzMindlin) -> float:
     """Σ over ``packing.contacts`` of (2/5) k_n √R* δ^{5/2} + ½ k_t √(R*δ) |ξ|² (module docstring); the overlaps
     from the packing's positions, the springs as stored."""
-    c = packing.contacts
-    if len(c) == 0:
+    if len(packing.contacts) == 0:
         return 0.0
-    d = minimum_image(packing.positions[c.i] - packing.positions[c.j], np.asarray(packing.box))
-    ri, rj = packing.radii[c.i], packing.radii[c.j]
-    delta = np.maximum(ri + rj - np.hypot(d[:, 0], d[:, 1]), 0.0)
-    reff = ri * rj / (ri + rj)
-    root = np.sqrt(reff * delta)
+    _, delta, root = _contact_overlaps(packing)
     return float(np.sum(0.4 * model.kn * root * delta * delta +
-                        0.5 * model.effective_kt * root * np.sum(c.spring**2, axis=1)))
+                        0.5 * model.effective_kt * root * np.sum(packing.contacts.spring**2, axis=1)))
+
+
+def affine_bulk_modulus(packing: Packing, model: HertzMindlin, pressure: float) -> float:
+    """dP/dε of an affine isotropic compression (every length × (1 − ε)) of ``packing`` at contact pressure
+    ``pressure``: (1/2A) Σ_c (3/2) k_n √(R*δ) d² + P (normal springs only; the area term 2P less the branch
+    shortening P). An upper bound of the relaxed modulus, so that a step sized by it does not overshoot."""
+    if len(packing.contacts) == 0:
+        return 0.0
+    distance, _, root = _contact_overlaps(packing)
+    area = float(np.prod(packing.box))
+    return float(np.sum(1.5 * model.kn * root * distance**2)) / (2.0 * area) + pressure
 
 
 class ShearResult(protocol_run.ProtocolResult):
@@ -107,6 +131,7 @@ class Shearer(protocol_run.CycleProtocol):
         super().__init__(model, settings, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
                          progress=progress, backend=backend, engine=engine)
         self.strain = 0.0
+        self.pressure_tries = 0
 
     @property
     def cycles(self) -> int:
@@ -115,18 +140,48 @@ class Shearer(protocol_run.CycleProtocol):
         return max(1, math.ceil(s.max_strain / math.log1p(s.strain_step) - 1e-9))
 
     def _state(self) -> dict:
-        return {"cycle": self.cycle, "strain": self.strain}
+        return {"cycle": self.cycle, "strain": self.strain, "pressure_tries": self.pressure_tries}
 
     def _set_state(self, state: dict) -> None:
         self.cycle, self.strain = state["cycle"], state["strain"]
+        self.pressure_tries = state.get("pressure_tries", 0)  # checkpoints of constant-area runs before the option
 
     def _progress_extra(self) -> dict:
         return {"max_strain": self.settings.max_strain, "strain_step": self.settings.strain_step,
                 "cycles": self.cycles}
 
-    def _observe(self, steps: int, converged: bool, energy_before: float | None) -> dict:
-        """Log the relaxed state; ``energy_before``: the elastic energy after the cycle's affine step (None: the
-        start, no drop)."""
+    def _relax_released(self) -> tuple[int, bool, float]:
+        """Relax after an affine deformation: (MD steps, converged, the elastic energy the relaxation released)."""
+        before = elastic_energy(self.sim.packing, self.model)
+        steps, converged = self._relax()
+        return steps, converged, before - elastic_energy(self.sim.packing, self.model)
+
+    def _hold_pressure(self) -> tuple[int, bool, float]:
+        """Rescale the area isotropically, relaxing after each rescale, until |P − hold_pressure| ≤
+        pressure_tolerance · hold_pressure (at most MAX_PRESSURE_TRIES): the first rescale is sized by the affine
+        bulk modulus (an upper bound of the relaxed one, so it undershoots), later ones by the secant of the
+        relaxed responses. Returns (MD steps, converged, energy released), summed over the rescales."""
+        s = self.settings
+        target, steps, released, converged = s.hold_pressure, 0, 0.0, True
+        pressure = self.engine.observe()["pressure"]
+        modulus = None
+        for _ in range(MAX_PRESSURE_TRIES):
+            if abs(pressure - target) <= s.pressure_tolerance * target:
+                break
+            if modulus is None or not modulus > 0:
+                modulus = affine_bulk_modulus(self.sim.packing, self.model, pressure)
+            strain = float(np.clip((target - pressure) / modulus, -MAX_PRESSURE_STRAIN, MAX_PRESSURE_STRAIN)
+                           if modulus > 0 else MAX_PRESSURE_STRAIN)  # no contacts: compress by the largest step
+            self.engine.step_and_deform(math.exp(-strain))
+            more, converged, more_released = self._relax_released()
+            steps, released = steps + 1 + more, released + more_released
+            self.pressure_tries += 1
+            previous, pressure = pressure, self.engine.observe()["pressure"]
+            modulus = (pressure - previous) / strain
+        return steps, converged, released
+
+    def _observe(self, steps: int, converged: bool, released: float) -> dict:
+        """Log the relaxed state; ``released``: the elastic energy the cycle's relaxations released."""
         from .stress import box_stress  # here: ``import jamstress`` loads the stress package on first use only
 
         packing = self.sim.packing
@@ -138,7 +193,7 @@ class Shearer(protocol_run.CycleProtocol):
                              "deviatoric_stress": 0.5 * float(sigma[0, 0] - sigma[1, 1]),
                              "shear_stress": float(sigma[0, 1]), "z": seen["z"],
                              "sliding_fraction": seen["sliding_fraction"], "elastic_energy": energy,
-                             "energy_drop": 0.0 if energy_before is None else energy_before - energy,
+                             "energy_drop": released,
                              "kinetic_energy": seen["kinetic_energy"],
                              "max_force": seen["max_force"], "max_torque": seen["max_torque"],
                              "converged": converged})
@@ -147,15 +202,17 @@ class Shearer(protocol_run.CycleProtocol):
         s = self.settings
         if self.cycle == 0 and not self.log["cycle"]:  # the start: cycle 0, strain 0
             tol = s.force_tol
-            self._observe(0, self.sim.max_force < tol and self.sim.max_torque < tol, None)
+            self._observe(0, self.sim.max_force < tol and self.sim.max_torque < tol, 0.0)
         done_here = 0
         while self.cycle < self.cycles:
             self.engine.step_and_deform(1.0 + s.strain_step, 1.0 / (1.0 + s.strain_step))
-            before = elastic_energy(self.sim.packing, self.model)
-            steps, converged = self._relax()
+            steps, converged, released = self._relax_released()
+            if s.hold_pressure is not None:
+                more, converged, more_released = self._hold_pressure()
+                steps, released = steps + more, released + more_released
             self.cycle += 1
             self.strain = self.cycle * math.log1p(s.strain_step)
-            row = self._observe(1 + steps, converged, before)
+            row = self._observe(1 + steps, converged, released)
             done_here += 1
             stop = stop_after_cycles is not None and done_here >= stop_after_cycles and self.cycle < self.cycles
             if self._end_of_cycle(row, stop):
@@ -180,6 +237,7 @@ class Shearer(protocol_run.CycleProtocol):
                    "z": float(log["z"][-1]), "max_force": float(log["max_force"][-1]),
                    "max_torque": float(log["max_torque"][-1]), "relaxed": bool(log["converged"][-1]),
                    "unconverged_cycles": int(np.sum(~log["converged"].astype(bool))),
+                   "hold_pressure": self.settings.hold_pressure, "pressure_tries": int(self.pressure_tries),
                    "largest_energy_drop": float(drops.max()) if drops.size else 0.0}
         packing = packing.replace(metadata={**packing.metadata, "shear": summary})
         return ShearResult(packing=packing, model=self.model, settings=self.settings, log=log, summary=summary)
@@ -188,8 +246,9 @@ class Shearer(protocol_run.CycleProtocol):
 def shear(packing: Packing, model: HertzMindlin, *, checkpoint=None, checkpoint_interval: float = 300.0,
           progress=None, threads: int | None = None, **settings) -> ShearResult:
     """Shear ``packing`` (relaxed, e.g. a compression's result, springs included) quasi-statically at constant
-    area until ``max_strain`` (module docstring). Keyword settings are those of ``ShearSettings``
-    (strain_step=1e-4, max_strain=0.1, force_tol=1e-7, dt=2e-4, ...). Returns a ShearResult."""
+    area, or at constant pressure with ``hold_pressure=P``, until ``max_strain`` (module docstring). Keyword
+    settings are those of ``ShearSettings`` (strain_step=1e-4, max_strain=0.1, force_tol=1e-7, dt=2e-4, ...).
+    Returns a ShearResult."""
     if not isinstance(packing, Packing):
         raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
     if not isinstance(model, HertzMindlin):

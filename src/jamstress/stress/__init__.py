@@ -1,5 +1,5 @@
 """Stress of static packings: box stress, exact Hardy stress in Fourier space, pressure and
-torque spectra, circle variances, exponents and theory checks (DESIGN.md §2.5–2.8).
+torque spectra (also by direction, in sectors), circle variances, exponents and theory checks (DESIGN.md §2.5–2.8).
 
 Walled frames (``periodic=False``, experiments) are analysed on a region away from the walls
 (``analysis_region``): windowed spectra on the region's grid and circles fully inside it.
@@ -10,7 +10,9 @@ Every function takes a packing duck-typed as ``box``, ``positions``, ``radii`` a
 
 from ._checks import (BalanceCheck, DecompositionCheck, ForceBalance, balance_residual, decomposition, force_balance,
                       decomposition_residual, particle_transform)
-from ._fit import Exponent, FitResult, fit_eta, fit_exponent, fit_nu
+from ._fit import Exponent, FitResult, fit_eta, fit_exponent, fit_growth, fit_nu, jackknife
+from ._directional import (SectorSpectrum, combine_sector_samples, fit_sector_exponents, sector_index,
+                          sector_spectrum)
 from ._fourier import (fourier_pressure, fourier_stress, fourier_stress_at, fourier_torque,
                        gauss_legendre_error_bound, node_count, nufft_plan_info, wavevectors)
 from ..geometry import minimum_image
@@ -28,7 +30,8 @@ __all__ = [
     "split_segments", "window_1d", "windowed_fields", "CrossSpectrum", "DecompositionCheck", "Exponent", "FitResult",
     "Isotropy", "Spectrum", "Variance", "combine_samples", "balance_residual", "box_stress", "chord_fractions",
     "circle_averages", "contact_geometry", "cross_spectrum", "decomposition", "decomposition_residual",
-    "density_fields", "disk_window", "fit_eta", "fit_exponent", "fit_nu", "fourier_pressure", "fourier_stress",
+    "density_fields", "disk_window", "fit_eta", "fit_exponent", "fit_growth", "fit_nu", "fit_sector_exponents",
+    "jackknife", "SectorSpectrum", "combine_sector_samples", "sector_index", "sector_spectrum", "fourier_pressure", "fourier_stress",
     "fourier_stress_at", "fourier_torque", "gauss_legendre_error_bound", "minimum_image", "net_forces",
     "net_torques", "node_count", "nufft_plan_info", "particle_transform", "pressure", "pressure_spectrum",
     "pressure_variance", "spectrum_isotropy", "synthetic", "torque_spectrum", "torque_variance", "wavevectors",

@@ -94,6 +94,22 @@ def fit_nu(spectrum, k_range) -> Exponent:
     return Exponent("nu", -f.slope, f.slope_err, f)
 
 
+def jackknife(values) -> float:
+    """The jackknife error of an estimate from its leave-one-out values: √((S−1)/S Σ_s (v_s − mean v)²)."""
+    v = np.asarray(values, dtype=np.float64)
+    return float(np.sqrt((v.size - 1) / v.size * np.sum((v - v.mean()) ** 2)))
+
+
+def _variance_exponent(variance, R_range, name: str, sign: float) -> Exponent:
+    """sign × the slope of ln V against ln R, with ``fit_eta``'s error rule."""
+    err = variance.stderr if np.all(variance.stderr > 0) else None
+    f = fit_exponent(variance.R, variance.V, err, R_range)
+    if variance.n_samples < 3 or variance.contributions is None:
+        return Exponent(name, sign * f.slope, f.slope_err, f)
+    slopes = np.array([fit_exponent(variance.R, v, err, R_range).slope for v in variance.leave_one_out()])
+    return Exponent(name, sign * f.slope, jackknife(slopes), f, "jackknife", tuple(float(sign * s) for s in slopes))
+
+
 def fit_eta(variance, R_range) -> Exponent:
     """η from V_P(R) ∝ R^−η over ``R_range`` (a ``Variance``; fit only R ≪ L).
 
@@ -103,11 +119,11 @@ def fit_eta(variance, R_range) -> Exponent:
     weighted fit of each leave-one-out ensemble, err² = (S−1)/S Σ_s (η_s − mean η_s)². With fewer
     samples it is the fit's slope_err (error_kind "fit").
     """
-    err = variance.stderr if np.all(variance.stderr > 0) else None
-    f = fit_exponent(variance.R, variance.V, err, R_range)
-    if variance.n_samples < 3 or variance.contributions is None:
-        return Exponent("eta", -f.slope, f.slope_err, f)
-    slopes = np.array([fit_exponent(variance.R, v, err, R_range).slope for v in variance.leave_one_out()])
-    s = slopes.size
-    jackknife = float(np.sqrt((s - 1) / s * np.sum((slopes - slopes.mean()) ** 2)))
-    return Exponent("eta", -f.slope, jackknife, f, "jackknife", tuple(float(-s) for s in slopes))
+    return _variance_exponent(variance, R_range, "eta", -1.0)
+
+
+def fit_growth(variance, R_range) -> Exponent:
+    """a from V(R) ∝ R^a over ``R_range``, with ``fit_eta``'s errors: the growth of a window-summed variance
+    (``integrated=True``), e.g. a = d − 1 = 1 for the torque summed over a disk window when every particle's net
+    torque vanishes (only the contacts cut by the window's boundary contribute)."""
+    return _variance_exponent(variance, R_range, "growth", 1.0)
