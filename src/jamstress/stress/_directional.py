@@ -132,7 +132,7 @@ def fit_sector_exponents(sectors: SectorSpectrum, k_range, name: str = "nu") -> 
     sector (S → 0 as k → 0) has ν < 0."""
     out = []
     for a in range(sectors.theta.size):
-        err = sectors.stderr[:, a] if np.all(np.isfinite(sectors.stderr[:, a])) else None
+        err = sectors.stderr[:, a] if np.any(np.isfinite(sectors.stderr[:, a])) else None  # a NaN error drops its point
         f = fit_exponent(sectors.k, sectors.S[:, a], err, k_range)
         if sectors.n_samples < 3:
             out.append(Exponent(name, -f.slope, f.slope_err, f))
