@@ -74,6 +74,25 @@ def test_analyze_writes_results_with_metadata(files, result):
     np.testing.assert_allclose(ex["eta_range"], [0.5, 3.5])
 
 
+def test_analyze_stores_the_sector_spectra_and_the_window_sum_growth(files, result):
+    """The direction-resolved part: each quantity's sector spectra as ``stress.sector_spectrum`` gives them, ν per
+    sector, and the growth exponents of the window sums as ``fit_growth`` of (πR²)² V."""
+    _, _, _, real = files
+    ens = [real, mirrored(real)]
+    with h5py.File(result) as f:
+        for q in ("pressure", "torque"):
+            sec = st.sector_spectrum(ens, q, n_sectors=4, n_bins=8, n_max=24)
+            np.testing.assert_allclose(f[f"{q}_sectors/S"][()], sec.S, rtol=1e-10)
+            np.testing.assert_allclose(f[f"{q}_sectors/theta"][()], np.arange(4) * np.pi / 4)
+            np.testing.assert_array_equal(f[f"{q}_sectors/counts"][()], sec.counts)
+            want = [e.value for e in st.fit_sector_exponents(sec, (0.3, 2.0))]
+            np.testing.assert_allclose(f[f"{q}_sectors"].attrs["nu"], want, rtol=1e-8)
+        ex = dict(f["exponents"].attrs)
+    vt = st.torque_variance(ens, [0.8, 1.5, 3.0], integrated=True)
+    assert ex["torque_sum_growth"] == pytest.approx(st.fit_growth(vt, (0.5, 3.5)).value, rel=1e-8)
+    assert np.isfinite(ex["pressure_sum_growth"]) and np.isfinite(ex["torque_sum_growth_err"])
+
+
 def test_plot_round_trip_writes_png_and_pdf(files, result, tmp_path):
     paths = analysis.plot(result, tmp_path / "figs")
     names = sorted(p.name for p in paths)

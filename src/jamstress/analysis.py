@@ -11,6 +11,10 @@ and computes, averaged over the ensemble (DESIGN.md §2.5–2.8):
   ``nu_range = (0, 2π/(4 d̄))``, i.e. every wavelength longer than four diameters;
   ``eta_range = (2 d̄, L/4)``: circles of at least two diameters and R ≪ L.
   A fit with too few points is stored as NaN with the reason in attribute ``note``;
+- by direction: S_P(k, θ), S_τ(k, θ) in 4 sectors centred on the axes and the diagonals
+  (``stress.sector_spectrum``, at most 8 log bins) with ν per sector over ``nu_range``, and the growth
+  exponents a of the window sums, (πR²)² V_X(R) ∝ R^a over ``eta_range`` (the window-torque law:
+  a_τ = d − 1 = 1);
 - theory checks: per packing, the mechanical-balance residual max|k_β σ̂_αβ| relative to
   max|k|·max|σ̂| and the largest net force (periodic; walled: net force of the particles inside
   the region, wall contacts included), the decomposition residual σ̂ − (2T k̂⊗t̂ − 2P t̂⊗t̂), and
@@ -25,7 +29,9 @@ The output (attrs ``kind = "analysis"``) holds groups ``pressure_spectrum``, ``t
 (datasets k, k_lo, k_hi, S, stderr, counts), ``pressure_variance``, ``torque_variance`` (R, V,
 stderr, truncation), ``exponents`` (attrs nu, nu_err, eta, eta_err, nu_plus_eta, ranges, the
 error kinds: η's error is the jackknife over samples when there are ≥ 3, see ``stress.fit_eta``),
-``checks`` (per-input datasets and a JSON ``summary`` attribute), ``inputs`` (box_pressure,
+``pressure_sectors``, ``torque_sectors`` (datasets k, k_lo, k_hi, theta, S, stderr, counts; attrs nu, nu_err per
+sector, nu_error_kind, note), ``exponents`` also ``pressure_sum_growth``, ``torque_sum_growth`` (+ ``_err``,
+``_error_kind``), ``checks`` (per-input datasets and a JSON ``summary`` attribute), ``inputs`` (box_pressure,
 packing_fraction, n_contacts, n_particles per input), and attributes ``inputs`` (JSON list of
 absolute paths), ``input_metadata`` (JSON list), ``parameters`` (JSON), ``frame``,
 ``first_input`` (for the force-chain figure), ``jamstress_version`` and ``git_commit``.
@@ -51,6 +57,8 @@ DEFAULTS = {"n_max": 64, "n_bins": 16, "tol": 1e-10, "check_n_max": 16, "n_circl
             "window": "tukey", "taper": 0.5, "seed": 0}
 SPECTRUM_FIELDS = ("k", "k_lo", "k_hi", "S", "stderr", "counts")
 VARIANCE_FIELDS = ("R", "V", "stderr", "truncation")
+SECTOR_FIELDS = ("k", "k_lo", "k_hi", "theta", "S", "stderr", "counts")
+N_SECTORS = 4  # sectors centred on the axes and the diagonals (stress.sector_spectrum): x, π/4, y, 3π/4
 
 
 def _load(paths):
@@ -176,10 +184,13 @@ def analyze(inputs, output, *, n_max: int = DEFAULTS["n_max"], radii=None, n_bin
             vkw["margin"] = margin
         vp = st.pressure_variance(packings, R, method, **vkw)
         vt = st.torque_variance(packings, R, method, **vkw)
+        sectors = {q: st.sector_spectrum(packings, q, n_sectors=N_SECTORS, n_bins=min(n_bins, 8), n_max=n_max, tol=tol,
+                                         **kw) for q in ("pressure", "torque")}
     except JamstressError as exc:
         raise JamstressError(f"{paths[0]} (ensemble of {len(paths)}): {exc}") from None
     nu, nu_err, nu_n, nu_err_kind, nu_note = _fit(st.fit_nu, sp, nu_range)
     eta, eta_err, eta_n, eta_err_kind, eta_note = _fit(st.fit_eta, vp, eta_range)
+    growth = {q: _fit(st.fit_growth, v.window_sums(), eta_range) for q, v in (("pressure", vp), ("torque", vt))}
     rho = cross.rho
     iso_ok = iso.dof > 0
     summary = {
@@ -219,7 +230,21 @@ def analyze(inputs, output, *, n_max: int = DEFAULTS["n_max"], radii=None, n_bin
                 _write_dataclass(g, obj, VARIANCE_FIELDS)
                 g.attrs["method"] = obj.method
                 g.attrs["error_kind"] = obj.error_kind
+            for q, sec in sectors.items():
+                g = f.create_group(f"{q}_sectors")
+                _write_dataclass(g, sec, SECTOR_FIELDS)
+                g.attrs["error_kind"] = sec.error_kind
+                try:
+                    fits = st.fit_sector_exponents(sec, nu_range)
+                    g.attrs["nu"], g.attrs["nu_err"] = [e.value for e in fits], [e.err for e in fits]
+                    g.attrs["nu_error_kind"], g.attrs["note"] = fits[0].error_kind, ""
+                except JamstressError as exc:  # too few bins in nu_range: NaN, the reason in "note"
+                    g.attrs["nu"] = g.attrs["nu_err"] = np.full(N_SECTORS, np.nan)
+                    g.attrs["nu_error_kind"], g.attrs["note"] = "", str(exc)
             g = f.create_group("exponents")
+            for q, (value, err, points, kind, note) in growth.items():
+                g.attrs[f"{q}_sum_growth"], g.attrs[f"{q}_sum_growth_err"] = value, err
+                g.attrs[f"{q}_sum_growth_error_kind"] = kind
             for k_, v in (("nu", nu), ("nu_err", nu_err), ("eta", eta), ("eta_err", eta_err),
                           ("nu_plus_eta", nu + eta), ("nu_plus_eta_err", math.hypot(nu_err, eta_err)),
                           ("nu_points", nu_n), ("eta_points", eta_n), ("nu_error_kind", nu_err_kind),

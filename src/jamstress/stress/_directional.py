@@ -126,13 +126,22 @@ def sector_spectrum(packings, quantity: str = "pressure", n_sectors: int = 4, n_
                           per_sample=per_sample, quantity=quantity, error_kind=kind)
 
 
+def _weights_or_none(err: np.ndarray, S: np.ndarray):
+    """The errors to weight a fit with (a NaN error drops its point), or None (an unweighted fit) where some error
+    vanishes to rounding, as for samples that are mirror images of each other along this sector's axis."""
+    finite = np.isfinite(err)
+    if not finite.any() or np.any(err[finite] <= 1e-9 * np.abs(S[finite])):
+        return None
+    return err
+
+
 def fit_sector_exponents(sectors: SectorSpectrum, k_range, name: str = "nu") -> tuple[Exponent, ...]:
     """ν_a from S(k, θ_a) ∝ k^−ν_a over ``k_range``, one per sector. With ≥ 3 samples the error is the jackknife
     over samples (the same weighted fit of each leave-one-out ensemble), else the fit's error. A hyperuniform
     sector (S → 0 as k → 0) has ν < 0."""
     out = []
     for a in range(sectors.theta.size):
-        err = sectors.stderr[:, a] if np.any(np.isfinite(sectors.stderr[:, a])) else None  # a NaN error drops its point
+        err = _weights_or_none(sectors.stderr[:, a], sectors.S[:, a])
         f = fit_exponent(sectors.k, sectors.S[:, a], err, k_range)
         if sectors.n_samples < 3:
             out.append(Exponent(name, -f.slope, f.slope_err, f))

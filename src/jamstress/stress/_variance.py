@@ -34,6 +34,7 @@ every sub-ensemble without one sample exactly (the jackknife error of η, ``fit_
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,6 +71,16 @@ class Variance:
     n_circles: int | None = None
     contributions: np.ndarray | None = None
     offsets: np.ndarray | None = None
+
+    def window_sums(self) -> "Variance":
+        """The variance of the window-integrated quantity, (πR²)² V (``integrated=True``; itself if it is one)."""
+        if self.integrated:
+            return self
+        f = (np.pi * self.R * self.R) ** 2
+        scaled = lambda a, g=f: None if a is None else a * g  # noqa: E731
+        return dataclasses.replace(self, V=self.V * f, stderr=self.stderr * f, truncation=self.truncation * f,
+                                   integrated=True, contributions=scaled(self.contributions),
+                                   offsets=scaled(self.offsets, np.sqrt(f)))
 
     def leave_one_out(self) -> np.ndarray:
         """(S, len(R)): row s is V over the ensemble without sample s (pooled as V itself)."""
@@ -240,12 +251,10 @@ def _variance(packings, radii, quantity, method, n_max, tol, n_circles, seed, in
         V, err, kind, contrib, offsets = _circle_variance(plist, R, quantity, int(n_circles), seed, regions)
         trunc = np.zeros(R.size)
         used, nc = None, int(n_circles)
-    if integrated:
-        f = (np.pi * R * R) ** 2
-        V, err, trunc, contrib, offsets = V * f, err * f, trunc * f, contrib * f, offsets * np.sqrt(f)
-    return Variance(R=R, V=V, stderr=err, truncation=trunc, n_samples=len(plist), method=method, error_kind=kind,
-                    quantity=quantity, integrated=bool(integrated), n_max=used, n_circles=nc,
-                    contributions=contrib, offsets=offsets)
+    out = Variance(R=R, V=V, stderr=err, truncation=trunc, n_samples=len(plist), method=method, error_kind=kind,
+                   quantity=quantity, integrated=False, n_max=used, n_circles=nc, contributions=contrib,
+                   offsets=offsets)
+    return out.window_sums() if integrated else out
 
 
 def pressure_variance(packings, radii, method: str = "fourier", *, n_max=None, tol: float = 1e-8,
