@@ -128,21 +128,27 @@ def test_the_deformation_matches_lammps_fix_deform_x_scale_y_scale_remap_x():
 SHEAR_RUN = ["--max-strain", "0.03", "--strain-step", "1e-3", "--checkpoint-every", "0", "--quiet"]
 
 
-def test_kill_9_of_a_shear_run_then_resume_gives_the_uninterrupted_bits(tmp_path):
+@pytest.mark.parametrize("hold", [(), ("--hold-pressure", "10")], ids=["constant-area", "constant-pressure"])
+def test_kill_9_of_a_shear_run_then_resume_gives_the_uninterrupted_bits(tmp_path, hold):
     start = tmp_path / "packing.h5"
     _compressed().save(start)
+    run = [*SHEAR_RUN, *hold]
     whole = tmp_path / "whole.h5"
-    subprocess.run([JAMSTRESS, "shear", str(start), "-o", str(whole), *SHEAR_RUN], check=True, capture_output=True)
+    subprocess.run([JAMSTRESS, "shear", str(start), "-o", str(whole), *run], check=True, capture_output=True)
     out = tmp_path / "part.h5"
     ckpt = Path(f"{out}.ckpt.h5")
-    proc = subprocess.Popen([JAMSTRESS, "shear", str(start), "-o", str(out), *SHEAR_RUN], start_new_session=True,
+    proc = subprocess.Popen([JAMSTRESS, "shear", str(start), "-o", str(out), *run], start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     kill_at_checkpoint_cycle(proc, ckpt, 10, timeout=300)
     assert not out.exists()
-    subprocess.run([JAMSTRESS, "shear", str(start), "-o", str(out), *SHEAR_RUN, "--resume"], check=True,
+    subprocess.run([JAMSTRESS, "shear", str(start), "-o", str(out), *run, "--resume"], check=True,
                    capture_output=True)
     assert_same_result(whole, out, js.read_shear_log)
     assert not ckpt.exists()
+    if hold:  # the rescales happened, and their count survived the kill
+        summary = js.Packing.load(out).metadata["shear"]
+        assert summary["pressure_tries"] > 0 and summary["hold_pressure"] == 10.0
+        assert summary["pressure_tries"] == js.Packing.load(whole).metadata["shear"]["pressure_tries"]
 
 
 def test_bad_input_is_one_line(tmp_path):
