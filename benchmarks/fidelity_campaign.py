@@ -46,6 +46,10 @@ MODELS = {
     "mu0.5-e0.3": {"mu": 0.5, "damping": "coeff_restitution", "restitution": 0.3},
     "mu0.1-e0.3": {"mu": 0.1, "damping": "coeff_restitution", "restitution": 0.3},
     "mu0-e0.3": {"mu": 0.0, "damping": "coeff_restitution", "restitution": 0.3},
+    # the rest of item 4's scan at μ = 1: no tangential damping (γ_t = 0), and a 10× softer normal spring (the depth
+    # P/k_n at P = 72 grows ~4.6×; dt 1e-4 stays below the stability bound, which grows as k_n^−1/2)
+    "mu1-visco-gt0": {"mu": 1.0, "gamma_n": 5e4, "tangential_damping": False},
+    "mu1-visco-kn2e4": {"mu": 1.0, "gamma_n": 5e4, "kn": 2e4},
 }
 # protocol variants (a suffix of the cell name): "vd10" damps every velocity at γ = 10 until jamming, a cold
 # dilute phase (with it, contacts survive below jamming: issue 30), then the paper's NVE; a departure from the seed
