@@ -68,6 +68,10 @@ def test_holding_the_pressure_rescales_the_area_and_keeps_every_cycle_within_the
     assert not np.isclose(np.prod(r.packing.box), np.prod(start.box), rtol=1e-6)  # the area moved
     (lx, ly), (lx0, ly0) = r.packing.box, start.box
     np.testing.assert_allclose(0.5 * math.log(lx / ly * ly0 / lx0), s["strain"], rtol=1e-12)  # γ: rescales keep it
+    with pytest.warns(RuntimeWarning, match="final state not relaxed"):
+        capped = js.shear(start, MODEL, strain_step=1e-3, max_strain=0.002, max_relax_steps=1, hold_pressure=p0,
+                          pressure_tolerance=0.99)  # in the band without a rescale: the capped relaxation is logged
+    assert capped.summary["pressure_tries"] == 0 and not np.any(capped.log["converged"][1:])
 
 
 def test_the_affine_bulk_modulus_is_the_derivative_of_the_hertz_pressure_under_affine_compression():

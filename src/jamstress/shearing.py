@@ -156,13 +156,14 @@ class Shearer(protocol_run.CycleProtocol):
         steps, converged = self._relax()
         return steps, converged, before - elastic_energy(self.sim.packing, self.model)
 
-    def _hold_pressure(self) -> tuple[int, bool, float]:
+    def _hold_pressure(self, converged: bool) -> tuple[int, bool, float]:
         """Rescale the area isotropically, relaxing after each rescale, until |P − hold_pressure| ≤
         pressure_tolerance · hold_pressure (at most MAX_PRESSURE_TRIES): the first rescale is sized by the affine
         bulk modulus (an upper bound of the relaxed one, so it undershoots), later ones by the secant of the
-        relaxed responses. Returns (MD steps, converged, energy released), summed over the rescales."""
+        relaxed responses. ``converged``: the shear step's relaxation's. Returns (MD steps, whether the last
+        relaxation converged, energy released), summed over the rescales."""
         s = self.settings
-        target, steps, released, converged = s.hold_pressure, 0, 0.0, True
+        target, steps, released = s.hold_pressure, 0, 0.0
         pressure = self.engine.observe()["pressure"]
         modulus = None
         for _ in range(MAX_PRESSURE_TRIES):
@@ -208,7 +209,7 @@ class Shearer(protocol_run.CycleProtocol):
             self.engine.step_and_deform(1.0 + s.strain_step, 1.0 / (1.0 + s.strain_step))
             steps, converged, released = self._relax_released()
             if s.hold_pressure is not None:
-                more, converged, more_released = self._hold_pressure()
+                more, converged, more_released = self._hold_pressure(converged)
                 steps, released = steps + more, released + more_released
             self.cycle += 1
             self.strain = self.cycle * math.log1p(s.strain_step)
