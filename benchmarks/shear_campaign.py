@@ -41,6 +41,14 @@ RUNS = Path("runs/shear")
 RECORDS = Path("docs/shear.json")
 # the shear: the quick rung's tolerance (a paper-rung relaxation of a P = 72 packing takes ~1e6 MD steps per cycle)
 SHEAR = {"strain_step": 1e-4, "max_strain": 0.1, "force_tol": 1e-6, "max_relax_steps": 200_000}
+N_SECTORS = 4  # sectors centred on 0, π/4, π/2, 3π/4: k along x (stretched), the diagonals, k along y (compressed)
+SECTOR_BINS = 8
+LOG_FIELDS = ("strain", "md_steps", "packing_fraction", "pressure", "deviatoric_stress", "shear_stress", "z",
+              "sliding_fraction", "energy_drop", "converged")
+REPORT = Path("docs/shear_results.md")
+FIGURES = (Path("docs/figures/shear_stress_strain.png"), Path("docs/figures/shear_sectors.png"))
+STATES = ("isotropic", "sheared")
+SECTOR_NAMES = ("k ∥ x (stretched)", "diagonal θ = π/4", "k ∥ y (compressed)", "diagonal θ = 3π/4")
 
 
 def specs(n: int, samples: int) -> list:
@@ -69,12 +77,6 @@ def shear_sample(compressed: Path) -> Path:
     result.save(out)
     ckpt.unlink(missing_ok=True)
     return out
-
-
-N_SECTORS = 4  # sectors centred on 0, π/4, π/2, 3π/4: k along x (stretched), the diagonals, k along y (compressed)
-SECTOR_BINS = 8
-LOG_FIELDS = ("strain", "md_steps", "packing_fraction", "pressure", "deviatoric_stress", "shear_stress", "z",
-              "sliding_fraction", "energy_drop", "converged")
 
 
 def analysis_parameters(n: int) -> dict:
@@ -159,12 +161,6 @@ def commit_records(message: str) -> None:
     done = subprocess.run(["git", "commit", "-q", "--only", *paths, "-m", message], capture_output=True, text=True)
     if done.returncode != 0 and "nothing" not in done.stdout + done.stderr:
         print(f"git commit failed: {done.stderr.strip()}", flush=True)
-
-
-REPORT = Path("docs/shear_results.md")
-FIGURES = (Path("docs/figures/shear_stress_strain.png"), Path("docs/figures/shear_sectors.png"))
-STATES = ("isotropic", "sheared")
-SECTOR_NAMES = ("k ∥ x (stretched)", "diagonal θ = π/4", "k ∥ y (compressed)", "diagonal θ = 3π/4")
 
 
 def ensemble(entry: dict, state: str) -> dict:
