@@ -300,11 +300,23 @@ def report() -> Path:
     return REPORT
 
 
+def recorded(n: int) -> set:
+    """(protocol, index) of every sample of N disks that docs/shear.json already holds."""
+    data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"cells": {}}
+    return {(e["protocol"], int(i)) for e in data["cells"].values() if e["n"] == n for i in e["samples"]}
+
+
 def run(n: int, samples: int, commit: bool) -> None:
+    """Compress and shear samples 0 … samples − 1 of both protocols, index by index; the recorded ones are skipped,
+    so that a fresh machine (its runs/ gone) goes on where the records end."""
     outdir = RUNS / f"n{n}"
+    done = recorded(n)
     for index in range(samples):
-        run_ensembles(specs(n, index + 1), outdir, workers=1, first=index)
-        for protocol in scaling.PROTOCOL_NAMES:
+        todo = [p for p in scaling.PROTOCOL_NAMES if (p, index) not in done]
+        if not todo:
+            continue
+        run_ensembles(specs(n, index + 1), outdir, workers=1, first=index, skip=frozenset(done))
+        for protocol in todo:
             t = time.time()
             out = shear_sample(sample_paths(outdir, protocol, index)["file"])
             print(f"sheared {out} ({time.time() - t:.0f} s)", flush=True)
