@@ -13,6 +13,7 @@ packing (sector spectra, V_P, V_τ,sum: ``jamstress.stress.directional_record``)
 ``report`` (docs/shear_results.md and its figures) is recomputable from git alone.
 
     python benchmarks/shear_campaign.py run --samples 4 [--n 1600] [--commit]   # resumable; records as it goes
+    python benchmarks/shear_campaign.py run --first 2 --samples 4               # a second process: samples 2, 3
     python benchmarks/shear_campaign.py record                                 # every finished sample
     python benchmarks/shear_campaign.py report                                 # docs/shear_results.md + figures
 
@@ -135,7 +136,8 @@ def record(n: int = 1600) -> None:
         data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"version": 1, "cells": {}}
         for spec in specs(n, 1):
             key = f"n{n}/{spec.protocol}"
-            found = sorted((RUNS / f"n{n}" / spec.protocol).glob("sample_*.sheared.h5"))
+            found = sorted(path for part in (f"n{n}", f"n{n}-from*")  # every part (``run --first``)
+                           for path in RUNS.glob(f"{part}/{spec.protocol}/sample_*.sheared.h5"))
             if not found:
                 continue
             entry = data["cells"].setdefault(key, {
@@ -306,12 +308,14 @@ def recorded(n: int) -> set:
     return {(e["protocol"], int(i)) for e in data["cells"].values() if e["n"] == n for i in e["samples"]}
 
 
-def run(n: int, samples: int, commit: bool) -> None:
-    """Compress and shear samples 0 … samples − 1 of both protocols, index by index; the recorded ones are skipped,
-    so that a fresh machine (its runs/ gone) goes on where the records end."""
-    outdir = RUNS / f"n{n}"
+def run(n: int, samples: int, commit: bool, first: int = 0) -> None:
+    """Compress and shear samples first … samples − 1 of both protocols, index by index; the recorded ones are
+    skipped, so that a fresh machine (its runs/ gone) goes on where the records end. ``first`` > 0 runs in its own
+    directory (runs/shear/n<N>-from<first>), so that two processes can share a campaign (the sample seeds are the
+    ensemble's, whatever the directory)."""
+    outdir = RUNS / (f"n{n}" if first == 0 else f"n{n}-from{first}")
     done = recorded(n)
-    for index in range(samples):
+    for index in range(first, samples):
         todo = [p for p in scaling.PROTOCOL_NAMES if (p, index) not in done]
         if not todo:
             continue
@@ -332,13 +336,14 @@ def main(argv=None) -> int:
     r = sub.add_parser("run")
     r.add_argument("--n", type=int, default=1600)
     r.add_argument("--samples", type=int, default=4)
+    r.add_argument("--first", type=int, default=0, help="the first sample index (a second process: its own directory)")
     r.add_argument("--commit", action="store_true", help="record and git-commit after every sample index")
     rec = sub.add_parser("record")
     rec.add_argument("--n", type=int, default=1600)
     sub.add_parser("report")
     a = ap.parse_args(argv)
     if a.what == "run":
-        run(a.n, a.samples, a.commit)
+        run(a.n, a.samples, a.commit, a.first)
     elif a.what == "record":
         record(a.n)
     else:
