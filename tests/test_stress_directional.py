@@ -100,3 +100,25 @@ def test_bad_input_is_one_line():
         st.sector_spectrum(p, quantity="shear", n_max=4)
     with pytest.raises(js.JamstressError, match="k_edges"):
         st.sector_spectrum(p, n_max=4, k_edges=[2.0, 1.0])
+
+
+def _aligned(p):
+    """The packing's contacts nearly along x only: an anisotropic stress field (S_P rolls off along k_x)."""
+    g = st.contact_geometry(p)
+    keep = np.abs(g.normal[:, 1]) < 0.2
+    return js.Packing(box=p.box, positions=p.positions, radii=p.radii,
+                      contacts=js.Contacts(i=g.i[keep], j=g.j[keep], force=g.force[keep]))
+
+
+def test_walled_crops_measure_the_periodic_sector_spectra_and_their_anisotropy():
+    """An anisotropic periodic ensemble and walled crops of it (0.9 L windows at random origins: what an experiment's
+    frame sees): the sector spectra agree within 3σ, and the crops see sector 0 (k ∥ x) below sector 2 (k ∥ y)."""
+    rng = np.random.default_rng(12)
+    ens = [_aligned(st.synthetic.random_contacts(2000, 1.2, 200 + s)) for s in range(6)]
+    L = ens[0].box[0]
+    crops = [st.synthetic.walled_crop(p, origin=rng.random(2) * L, size=(0.9 * L, 0.9 * L)) for p in ens]
+    kw = dict(n_sectors=4, n_max=24, n_bins=3, k_range=(1.0, 4.0))
+    periodic, walled = st.sector_spectrum(ens, **kw), st.sector_spectrum(crops, **kw)
+    z = (periodic.S - walled.S) / np.hypot(periodic.stderr, walled.stderr)
+    assert np.all(np.abs(z) < 3), z
+    assert walled.S[-1, 0] + 3 * walled.stderr[-1, 0] < walled.S[-1, 2] - 3 * walled.stderr[-1, 2]
