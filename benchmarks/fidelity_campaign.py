@@ -73,18 +73,24 @@ def _progress(row: dict) -> None:
     print(f"{row['done']}/{row['total']} done; {running}", flush=True)
 
 
+def recorded(cell: str) -> frozenset:
+    """(protocol, index) of the samples of ``cell`` that docs/fidelity.json holds."""
+    data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"cells": {}}
+    return frozenset((e["protocol"], int(i)) for e in data["cells"].values() if e["cell"] == cell for i in e["samples"])
+
+
 def run(cell: str, samples: int, protocol: str | None) -> None:
+    """Run (or resume) the cell's samples; the recorded ones are skipped, so that a fresh machine (its runs/ gone)
+    goes on where the records end."""
     protocols = (protocol,) if protocol else scaling.PROTOCOL_NAMES
     last = {"t": 0.0}
 
     def throttled(row):
-        import time
-
         if time.time() - last["t"] >= 600:  # one line every 10 minutes in the log
             last["t"] = time.time()
             _progress(row)
 
-    run_ensembles(specs(cell, samples, protocols), RUNS / cell, workers=1, progress=throttled)
+    run_ensembles(specs(cell, samples, protocols), RUNS / cell, workers=1, progress=throttled, skip=recorded(cell))
 
 
 REGIMES = ("gas (φ < 0.75)", "dense gas (φ < φ_J − 0.01)", "fragile (the last 0.01 before jamming)", "jammed")
