@@ -27,6 +27,7 @@ nav:
       - Scaling campaign: scaling.md
       - "Fidelity campaign: φ_J(μ)": fidelity.md
       - Restitution against impact speed: restitution.md
+      - "Pure shear: stress–strain and directions": shear_results.md
       - Benchmarks: benchmarks.md
   - API reference:
       - api/index.md
