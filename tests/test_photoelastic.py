@@ -294,6 +294,7 @@ def test_cli_render_solve_analyze(tmp_path):
     assert np.median(err / mag) < 0.02  # 30 px per small diameter, 16-bit quantised, no noise
     res = runner.invoke(app, ["analyze", str(out), "-o", str(tmp_path / "a.h5"), "--n-max", "8", "--n-bins", "4"])
     assert res.exit_code == 0, res.output
+    assert "V_τ,sum ∝ R^" in res.output  # the walled frame's summary line, with the window sums' growth
     # bad input: one line, exit status 2, no file
     for args, text in [(["photoelastic", "solve", str(tmp_path / "none.png"), "--packing", str(src), "--ppu", "5",
                          "--f-sigma", "1", "-o", str(tmp_path / "x.h5")], "no such image file"),

@@ -481,10 +481,15 @@ def analyze(inputs: list[Path] = typer.Argument(..., help="packing files (one en
             n_bins: int = typer.Option(16, help="log bins in |k|"),
             tol: float = typer.Option(1e-10, help="NUFFT tolerance"),
             margin: Optional[float] = typer.Option(None, help="walled frames: distance kept from the walls")):
-    """S_P(k), S_τ(k), V_P(R), V_τ(R), exponents ν, η and theory checks of an ensemble of packings."""
-    from .analysis import analyze as run
+    """S_P(k), S_τ(k) (also by direction, in sectors), V_P(R), V_τ(R), exponents ν, η, the window sums' growth and
+    theory checks of an ensemble of packings."""
+    from .analysis import analyze as run, load_analysis
 
-    typer.echo(run([str(p) for p in inputs], out, n_max=n_max, n_bins=n_bins, tol=tol, margin=margin))
+    path = run([str(p) for p in inputs], out, n_max=n_max, n_bins=n_bins, tol=tol, margin=margin)
+    ex = load_analysis(path)["exponents"]
+    typer.echo(f"{path}: ν = {ex['nu']:.3g} ± {ex['nu_err']:.2g}, η = {ex['eta']:.3g} ± {ex['eta_err']:.2g}, "
+               f"window sums V_P,sum ∝ R^{ex['pressure_sum_growth']:.3g}, V_τ,sum ∝ R^{ex['torque_sum_growth']:.3g} "
+               f"(± {ex['torque_sum_growth_err']:.2g})")
 
 
 @app.command()
