@@ -47,7 +47,8 @@ SECTOR_BINS = 8
 LOG_FIELDS = ("strain", "md_steps", "packing_fraction", "pressure", "deviatoric_stress", "shear_stress", "z",
               "sliding_fraction", "energy_drop", "converged")
 REPORT = Path("docs/shear_results.md")
-FIGURES = (Path("docs/figures/shear_stress_strain.png"), Path("docs/figures/shear_sectors.png"))
+FIGURES = (Path("docs/figures/shear_stress_strain.png"), Path("docs/figures/shear_sectors.png"),
+           Path("docs/figures/shear_drops.png"))
 STATES = ("isotropic", "sheared")
 SECTOR_NAMES = ("k ∥ x (stretched)", "diagonal θ = π/4", "k ∥ y (compressed)", "diagonal θ = 3π/4")
 
@@ -298,8 +299,45 @@ def report() -> Path:
     fig.savefig(FIGURES[1], dpi=110)
     plt.close(fig)
     lines += ["", "## Direction-resolved spectra", "", f"![sector spectra]({FIGURES[1].relative_to('docs')})", ""]
+    lines += plastic_events(cells, plt)
     REPORT.write_text("\n".join(lines) + "\n")
     return REPORT
+
+
+def plastic_events(cells: list, plt) -> list:
+    """The stress drops of the shear logs (cycles whose (σxx − σyy)/2 falls, in units of the sample's mean P):
+    their number per unit strain, the largest, and their size distribution (figure); the report's lines."""
+    lines = ["## Plastic events", "",
+             "A stress drop is a cycle whose deviatoric stress (σxx − σyy)/2 falls; its size is the fall over the "
+             "sample's mean pressure. Counted over γ > 0.02, past the initial loading.", "",
+             "| N | protocol | drops per unit strain | median size | largest | drops above 0.01 ⟨P⟩ per unit strain |",
+             "|" + "---|" * 6]
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for e in cells:
+        sizes, strain = [], 0.0
+        for r in e["samples"].values():
+            lg = r["shear_log"]
+            g, dev = np.asarray(lg["strain"]), np.asarray(lg["deviatoric_stress"])
+            fall = -np.diff(dev) / np.mean(lg["pressure"])
+            past = g[1:] > 0.02
+            sizes += list(fall[past & (fall > 0)])
+            strain += g[-1] - 0.02
+        sizes = np.asarray(sizes)
+        if sizes.size == 0:
+            continue
+        lines.append(f"| {e['n']} | {e['protocol']} | {sizes.size / strain:.3g} | {np.median(sizes):.3g} | "
+                     f"{sizes.max():.3g} | {np.sum(sizes > 0.01) / strain:.3g} |")
+        edges = np.geomspace(max(sizes.min(), 1e-6), sizes.max() * 1.0001, 25)
+        counts, _ = np.histogram(sizes, edges)
+        seen = counts > 0
+        ax.loglog(np.sqrt(edges[:-1] * edges[1:])[seen], (counts / np.diff(edges) / strain)[seen], "o-", ms=3,
+                  label=f"N = {e['n']}, {e['protocol']}")
+    ax.set(xlabel="stress drop / ⟨P⟩", ylabel="drops per unit strain and unit size")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(FIGURES[2], dpi=110)
+    plt.close(fig)
+    return lines + ["", f"![stress drops]({FIGURES[2].relative_to('docs')})", ""]
 
 
 def recorded(n: int) -> set:
