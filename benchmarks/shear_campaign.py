@@ -157,13 +157,17 @@ def record(n: int = 1600) -> None:
         os.replace(tmp, RECORDS)
 
 
-def commit_records(message: str) -> None:
-    """git commit docs/shear.json, the report and its figures only (other changes are left alone)."""
+def commit_records(message: str, retries: int = 10) -> None:
+    """git commit docs/shear.json, the report and its figures only (other changes are left alone), retried while
+    another git process (the other campaign process, a fidelity queue) holds the index."""
     paths = [str(p) for p in (RECORDS, REPORT, *FIGURES) if p.exists()]
-    subprocess.run(["git", "add", *paths], capture_output=True)
-    done = subprocess.run(["git", "commit", "-q", "--only", *paths, "-m", message], capture_output=True, text=True)
-    if done.returncode != 0 and "nothing" not in done.stdout + done.stderr:
-        print(f"git commit failed: {done.stderr.strip()}", flush=True)
+    for _ in range(retries):
+        subprocess.run(["git", "add", *paths], capture_output=True)
+        done = subprocess.run(["git", "commit", "-q", "--only", *paths, "-m", message], capture_output=True, text=True)
+        if done.returncode == 0 or "nothing" in done.stdout + done.stderr or "no changes" in done.stdout + done.stderr:
+            return
+        time.sleep(3)
+    print(f"git commit failed: {done.stderr.strip()}", flush=True)
 
 
 def ensemble(entry: dict, state: str) -> dict:
