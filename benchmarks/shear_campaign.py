@@ -130,31 +130,38 @@ def sample_record(compressed: Path, analysis: dict) -> dict:
             "isotropic": packing_contributions(start, analysis), "sheared": packing_contributions(sheared, analysis)}
 
 
-def record(n: int = 1600) -> None:
-    """Every finished, not yet recorded sample of runs/shear/n<N> into docs/shear.json (atomic, under a lock)."""
+def record(n: int = 1600, *, then=None) -> None:
+    """Every finished, not yet recorded sample of runs/shear/n<N> into docs/shear.json (atomic), under a lock that
+    two campaign processes share; ``then`` (e.g. the report and its commit) runs under the same lock."""
     with open(RECORDS.with_name(f".{RECORDS.name}.lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"version": 1, "cells": {}}
-        for spec in specs(n, 1):
-            key = f"n{n}/{spec.protocol}"
-            found = sorted(path for part in (f"n{n}", f"n{n}-from*")  # every part (``run --first``)
-                           for path in RUNS.glob(f"{part}/{spec.protocol}/sample_*.sheared.h5"))
-            if not found:
-                continue
-            entry = data["cells"].setdefault(key, {
-                "n": n, "protocol": spec.protocol, "model": spec.model.model_dump(mode="json"),
-                "compress": spec.compress.model_dump(mode="json"), "packing": spec.packing.model_dump(mode="json"),
-                "master_seed": spec.master_seed, "shear": SHEAR, "analysis": analysis_parameters(n),
-                "command": f"python benchmarks/shear_campaign.py run --n {n}", "samples": {}})
-            for path in found:
-                compressed = path.with_name(path.name.replace(".sheared.h5", ".h5"))
-                index = int(compressed.stem.split("_")[1])
-                if str(index) not in entry["samples"]:
-                    entry["samples"][str(index)] = sample_record(compressed, entry["analysis"])
-                    print(f"recorded {key}/{index:03d}", flush=True)
-        tmp = RECORDS.with_name(f".{RECORDS.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(data, separators=(",", ":"), allow_nan=False) + "\n")  # compact: ~1000 log rows a sample
-        os.replace(tmp, RECORDS)
+        _record_unlocked(n)
+        if then is not None:
+            then()
+
+
+def _record_unlocked(n: int) -> None:
+    data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"version": 1, "cells": {}}
+    for spec in specs(n, 1):
+        key = f"n{n}/{spec.protocol}"
+        found = sorted(path for part in (f"n{n}", f"n{n}-from*")  # every part (``run --first``)
+                       for path in RUNS.glob(f"{part}/{spec.protocol}/sample_*.sheared.h5"))
+        if not found:
+            continue
+        entry = data["cells"].setdefault(key, {
+            "n": n, "protocol": spec.protocol, "model": spec.model.model_dump(mode="json"),
+            "compress": spec.compress.model_dump(mode="json"), "packing": spec.packing.model_dump(mode="json"),
+            "master_seed": spec.master_seed, "shear": SHEAR, "analysis": analysis_parameters(n),
+            "command": f"python benchmarks/shear_campaign.py run --n {n}", "samples": {}})
+        for path in found:
+            compressed = path.with_name(path.name.replace(".sheared.h5", ".h5"))
+            index = int(compressed.stem.split("_")[1])
+            if str(index) not in entry["samples"]:
+                entry["samples"][str(index)] = sample_record(compressed, entry["analysis"])
+                print(f"recorded {key}/{index:03d}", flush=True)
+    tmp = RECORDS.with_name(f".{RECORDS.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, separators=(",", ":"), allow_nan=False) + "\n")  # compact: ~1000 log rows a sample
+    os.replace(tmp, RECORDS)
 
 
 def commit_records(message: str, retries: int = 10) -> None:
@@ -367,9 +374,7 @@ def run(n: int, samples: int, commit: bool, first: int = 0) -> None:
             out = shear_sample(sample_paths(outdir, protocol, index)["file"])
             print(f"sheared {out} ({time.time() - t:.0f} s)", flush=True)
         if commit:
-            record(n)
-            report()
-            commit_records(f"docs/shear.json: record n{n} sample {index} of both protocols")
+            record(n, then=lambda: (report(), commit_records(f"docs/shear.json: record n{n} sample {index}")))
 
 
 def main(argv=None) -> int:
