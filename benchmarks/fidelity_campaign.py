@@ -165,6 +165,37 @@ def _mean_err(values: list) -> str:
     return f"{a.mean():.4f} ± {a.std(ddof=1) / np.sqrt(len(a)):.4f} ({len(a)})"
 
 
+def phi_j_figure(data: dict, n: int, families: dict) -> Path:
+    """docs/figures/fidelity_phij_n<N>.png: φ_J against μ for each damping family (every sample, and the mean with its
+    standard error where there are ≥ 2), beside Silbert's values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(f"docs/figures/fidelity_phij_n{n}.png")
+    fig, ax = plt.subplots(figsize=(4.8, 3.6))
+    mus = sorted(SILBERT_PHI_J)
+    ax.plot(mus[:-1], [SILBERT_PHI_J[m] for m in mus[:-1]], "ks--", label="Silbert 2010, Table I (2D)")
+    for c, (fam, name) in enumerate(families.items()):
+        for mu in (0.0, 0.1, 0.5, 1.0):
+            rec = data["cells"].get(f"n{n}-paper-mu{mu:g}-{fam}/frictional", {}).get("samples", {}).values()
+            phi = [r["jamming_packing_fraction"] for r in rec if r["jamming_packing_fraction"] is not None]
+            if not phi:
+                continue
+            ax.plot([mu] * len(phi), phi, "o", color=f"C{c}", mfc="none", ms=4)
+            err = np.std(phi, ddof=1) / np.sqrt(len(phi)) if len(phi) > 1 else 0.0
+            ax.errorbar(mu, np.mean(phi), err, fmt="o", color=f"C{c}", ms=6,
+                        label=name if mu == 0.1 else None)
+    ax.set(xlabel="μ", ylabel="φ_J", title=f"paper rung, N = {n}, frictional")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def report() -> Path:
     """docs/fidelity.md: φ_J(μ) on the paper's rung for both damping families beside Silbert's values, and the
     cost of a sample, from docs/fidelity.json alone."""
@@ -198,6 +229,7 @@ def report() -> Path:
         lines += [f"## N = {n}", "", "| " + " | ".join(head) + " |",
                   "|" + "---|" * (3 + 2 * len(names))]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
+        lines += ["", f"![φ_J(μ), N = {n}]({phi_j_figure(data, n, families).relative_to('docs')})"]
         lines.append("")
     if not any(line.startswith("## N = ") for line in lines):
         lines.append("No sample recorded yet.")
@@ -234,9 +266,9 @@ def commit_records(message: str, retries: int = 10) -> bool:
     """``git commit --only docs/fidelity.json docs/fidelity.md`` (other staged or changed files are left alone),
     retried while another git process holds the index."""
     for _ in range(retries):
-        subprocess.run(["git", "add", str(RECORDS), str(REPORT)], capture_output=True)  # the first time: untracked
-        done = subprocess.run(["git", "commit", "-q", "--only", str(RECORDS), str(REPORT), "-m", message],
-                              capture_output=True, text=True)
+        paths = [str(RECORDS), str(REPORT), *map(str, Path("docs/figures").glob("fidelity_phij_n*.png"))]
+        subprocess.run(["git", "add", *paths], capture_output=True)  # the first time: untracked
+        done = subprocess.run(["git", "commit", "-q", "--only", *paths, "-m", message], capture_output=True, text=True)
         if done.returncode == 0:
             return True
         if "nothing to commit" in done.stdout + done.stderr or "no changes" in done.stdout + done.stderr:
