@@ -196,12 +196,10 @@ def ensemble(entry: dict, state: str) -> dict:
                                 counts=np.zeros(S.shape, np.int64), per_sample=per, quantity=q, error_kind="samples")
         V, Verr, contrib, offsets = st.combine_samples([r[state][q]["within"] for r in rec],
                                                        [r[state][q]["mean"] for r in rec])
-        f = (np.pi * R * R) ** 2
-        common = dict(R=R, truncation=np.zeros(R.size), n_samples=len(rec), method=a["variance_method"],
-                      error_kind="samples", quantity=q, n_max=None, n_circles=None)
-        average = st.Variance(V=V, stderr=Verr, contributions=contrib, offsets=offsets, integrated=False, **common)
-        summed = st.Variance(V=V * f, stderr=Verr * f, contributions=contrib * f, offsets=offsets * np.sqrt(f),
-                             integrated=True, **common)
+        average = st.Variance(R=R, V=V, stderr=Verr, truncation=np.zeros(R.size), n_samples=len(rec),
+                              method=a["variance_method"], error_kind="samples", quantity=q, contributions=contrib,
+                              offsets=offsets)
+        summed = average.window_sums()
         out[q] = {"sectors": sec, "nu": _fitted(st.fit_sector_exponents, sec, a["nu_range"]) or (None,) * sec.theta.size,
                   "variance": average, "summed": summed, "eta": _fitted(st.fit_eta, average, a["eta_range"]),
                   "growth": _fitted(st.fit_growth, summed, a["eta_range"])}

@@ -242,7 +242,7 @@ def analyze(inputs, output, *, n_max: int = DEFAULTS["n_max"], radii=None, n_bin
                     g.attrs["nu"] = g.attrs["nu_err"] = np.full(N_SECTORS, np.nan)
                     g.attrs["nu_error_kind"], g.attrs["note"] = "", str(exc)
             g = f.create_group("exponents")
-            for q, (value, err, points, kind, note) in growth.items():
+            for q, (value, err, _, kind, _) in growth.items():
                 g.attrs[f"{q}_sum_growth"], g.attrs[f"{q}_sum_growth_err"] = value, err
                 g.attrs[f"{q}_sum_growth_error_kind"] = kind
             for k_, v in (("nu", nu), ("nu_err", nu_err), ("eta", eta), ("eta_err", eta_err),
@@ -252,7 +252,9 @@ def analyze(inputs, output, *, n_max: int = DEFAULTS["n_max"], radii=None, n_bin
                 g.attrs[k_] = v
             g.attrs["nu_range"] = np.asarray(nu_range)
             g.attrs["eta_range"] = np.asarray(eta_range)
-            g.attrs["note"] = "; ".join(x for x in (nu_note and f"nu: {nu_note}", eta_note and f"eta: {eta_note}") if x)
+            notes = (nu_note and f"nu: {nu_note}", eta_note and f"eta: {eta_note}",
+                     *(fit[4] and f"{q}_sum_growth: {fit[4]}" for q, fit in growth.items()))
+            g.attrs["note"] = "; ".join(x for x in notes if x)
             g = f.create_group("checks")
             for k_ in ("balance", "balance_identity_error", "max_net_force", "decomposition_residual"):
                 g.create_dataset(k_, data=np.asarray(per[k_], dtype=float))
