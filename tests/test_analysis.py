@@ -97,7 +97,8 @@ def test_plot_round_trip_writes_png_and_pdf(files, result, tmp_path):
     paths = analysis.plot(result, tmp_path / "figs")
     names = sorted(p.name for p in paths)
     assert names == sorted(f"{s}.{e}" for s in ("pressure_spectrum", "torque_spectrum", "pressure_variance",
-                                                 "force_chains") for e in ("png", "pdf"))
+                                                 "torque_window_sums", "pressure_sectors", "force_chains")
+                           for e in ("png", "pdf"))
     for p in paths:
         assert p.exists() and p.stat().st_size > 2000
         if p.suffix == ".png":
@@ -116,7 +117,7 @@ def test_plot_needs_a_packing_for_the_force_chains(files, result, tmp_path):
         analysis.plot(moved, tmp_path / "figs")
     assert "\n" not in str(e.value)
     paths = analysis.plot(moved, tmp_path / "figs", packings=b, formats=("png",))  # explicit file
-    assert (tmp_path / "figs" / "force_chains.png").stat().st_size > 2000 and len(paths) == 4
+    assert (tmp_path / "figs" / "force_chains.png").stat().st_size > 2000 and len(paths) == 6
 
 
 def test_walled_round_trip(files, tmp_path):

@@ -37,7 +37,7 @@ absolute paths), ``input_metadata`` (JSON list), ``parameters`` (JSON), ``frame`
 ``first_input`` (for the force-chain figure), ``jamstress_version`` and ``git_commit``.
 
 ``plot(analysis_path, outdir, packings=None)`` writes PNG and PDF of S_P (k⁻¹ guide), S_τ, V_P
-(R⁻¹ and R⁻² guides) and the force chains of ``packings`` (a path or Packing; default the
+(R⁻¹ and R⁻² guides), the torque's window sums (R¹ guide), S_P by sector and the force chains of ``packings`` (a path or Packing; default the
 analysis' first input, re-loaded from the stored path). Returns the written paths.
 """
 
@@ -307,6 +307,10 @@ def load_analysis(path) -> dict:
                 vals[fld] = f[name][fld][()]
             vals.update({k: (v.decode() if isinstance(v, bytes) else v) for k, v in f[name].attrs.items()})
             out[name] = SimpleNamespace(**vals)
+        for name in ("pressure_sectors", "torque_sectors"):  # analyses written before the sectors lack them
+            if name in f:
+                out[name] = SimpleNamespace(**{fld: f[name][fld][()] for fld in SECTOR_FIELDS},
+                                            **{k: v for k, v in f[name].attrs.items()})
         out["exponents"] = dict(f["exponents"].attrs) if "exponents" in f else {}
         out["checks"] = json.loads(f["checks"].attrs.get("summary", "{}")) if "checks" in f else {}
         attrs = dict(f.attrs)
@@ -344,6 +348,16 @@ def plot(analysis_path, outdir, packings=None, *, formats=("png", "pdf")) -> lis
     ax.set_title(f"pressure variance ({res['pressure_variance'].method}); η = {ex.get('eta', math.nan):.3g} ± "
                  f"{ex.get('eta_err', math.nan):.2g}", fontsize=9)
     written += plotting.save_figure(ax, outdir / "pressure_variance", formats)
+    tv = res["torque_variance"]
+    ax = plotting.plot_window_sums(tv.R, tv.V, tv.stderr)
+    ax.set_title(f"torque summed over disk windows; V_τ,sum ∝ R^a, a = {ex.get('torque_sum_growth', math.nan):.3g} ± "
+                 f"{ex.get('torque_sum_growth_err', math.nan):.2g}", fontsize=9)
+    written += plotting.save_figure(ax, outdir / "torque_window_sums", formats)
+    if "pressure_sectors" in res:
+        sec = res["pressure_sectors"]
+        ax = plotting.plot_sector_spectra(sec.k, sec.S, sec.stderr, sec.theta)
+        ax.set_title("pressure spectrum by direction (θ from the x axis)", fontsize=9)
+        written += plotting.save_figure(ax, outdir / "pressure_sectors", formats)
 
     if packings is None:
         first = res["attrs"].get("first_input")

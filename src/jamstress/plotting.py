@@ -247,6 +247,28 @@ def plot_pressure_variance(variance, ax=None, *, guides: bool = True, label: str
     return log_axes(ax, R_LABEL, r"$V_P(R)$ (force$^2$/length$^2$)")
 
 
+def plot_window_sums(R, V, stderr, ax=None, *, quantity: str = "torque", guide: float = 1.0):
+    """The variance of a quantity summed over disk windows, (πR²)² V(R), on log axes with an R^guide line (the
+    window-torque law: R^{d−1} = R¹ when every particle's net torque vanishes)."""
+    ax = _axes(ax)
+    factor = (np.pi * np.asarray(R, float) ** 2) ** 2
+    symbol = r"\tau" if quantity == "torque" else "P"
+    errorbar(ax, R, factor * np.asarray(V, float), factor * np.asarray(stderr, float),
+             rf"$V_{{{symbol},\mathrm{{sum}}}}(R)$", color="tab:purple")
+    guide_line(ax, R, factor * np.asarray(V, float), guide, rf"$\propto R^{{{guide:g}}}$", color="0.4")
+    return log_axes(ax, R_LABEL, rf"$(\pi R^2)^2 V_{symbol}(R)$")
+
+
+def plot_sector_spectra(k, S, stderr, theta, ax=None, *, quantity: str = "pressure"):
+    """S_X(k, θ) of each angular sector (columns of S, stderr; ``theta`` their centres) on log axes."""
+    ax = _axes(ax)
+    symbol = r"\tau" if quantity == "torque" else "P"
+    for a, t in enumerate(np.asarray(theta, float)):
+        errorbar(ax, k, np.asarray(S)[:, a], np.asarray(stderr)[:, a], rf"$\theta = {np.degrees(t):.0f}°$",
+                 color=f"C{a}")
+    return log_axes(ax, K_LABEL, rf"$S_{symbol}(k, \theta)$ (force$^2$)")
+
+
 def texts_off_canvas(fig, slack_px: float = 1.0) -> list[str]:
     """The visible texts of ``fig`` (titles, labels, tick labels, legends) whose drawn extent leaves its canvas."""
     from matplotlib.text import Text
