@@ -40,20 +40,6 @@ def cli(*args) -> float:
     return time.perf_counter() - t
 
 
-def inside_only(frame: js.Packing) -> js.Packing:
-    """The frame's disks that lie wholly inside it (an experiment's walls hold every disk), with their contacts."""
-    x, r = frame.positions, frame.radii
-    keep = np.all((x - r[:, None] >= 0) & (x + r[:, None] <= np.asarray(frame.box)), axis=1)
-    new = np.full(frame.n, -1)
-    new[keep] = np.arange(keep.sum())
-    c = frame.contacts
-    both = keep[c.i] & keep[c.j]
-    per_disk = {name: getattr(frame, name)[keep] for name in ("velocities", "omegas", "masses", "inertia", "ids")
-                if getattr(frame, name) is not None}
-    return frame.replace(positions=x[keep], radii=r[keep], **per_disk,
-                         contacts=js.Contacts(i=new[c.i[both]], j=new[c.j[both]], force=c.force[both]))
-
-
 def sectors(analysis: Path) -> dict:
     with h5py.File(analysis) as f:
         return {q: {name: f[f"{q}_sectors/{name}"][()].tolist() for name in ("k", "S", "stderr", "counts")}
@@ -68,7 +54,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     a = ap.parse_args(argv)
     sheared = js.Packing.load(a.sheared)
-    frame = inside_only(st.synthetic.walled_crop(sheared, size=tuple(a.frame * np.asarray(sheared.box))))
+    frame = st.synthetic.walled_crop(sheared, size=tuple(a.frame * np.asarray(sheared.box)), whole_disks=True)
     frame = frame.replace(metadata={**frame.metadata, "from": str(a.sheared)})
     ppu = round(frame.box[0] * 100.0 / (2 * frame.radii.min())) / frame.box[0]
     f_sigma = float(centre_delta_sigma(frame).max() / a.fringes)

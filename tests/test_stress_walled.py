@@ -165,3 +165,18 @@ def test_cross_spectrum_and_isotropy_of_walled_frames():
     iso = st.spectrum_isotropy(p, n_bins=3, n_angles=4, n_max=12)
     ok = iso.dof > 0
     assert np.sum(iso.chi2[ok]) / np.sum(iso.dof[ok]) < 3.0
+
+
+def test_whole_disk_crops_keep_only_disks_inside_the_frame_and_the_contacts_between_them():
+    p = st.synthetic.random_contacts(800, 1.2, 21)
+    size = (0.7 * p.box[0], 0.6 * p.box[1])
+    centres = st.synthetic.walled_crop(p, size=size)
+    whole = st.synthetic.walled_crop(p, size=size, whole_disks=True)
+    r = whole.radii[:, None]
+    assert np.all((whole.positions - r >= 0) & (whole.positions + r <= np.asarray(size)))
+    inside = np.all((centres.positions - centres.radii[:, None] >= 0) &
+                    (centres.positions + centres.radii[:, None] <= np.asarray(size)), axis=1)
+    assert 0 < whole.n == inside.sum() < centres.n
+    np.testing.assert_array_equal(whole.positions, centres.positions[inside])
+    kept = inside[centres.contacts.i] & inside[centres.contacts.j]
+    np.testing.assert_array_equal(whole.contacts.force, centres.contacts.force[kept])

@@ -119,11 +119,12 @@ def triangular_lattice(nx: int = 8, ny: int = 8, spacing: float = 1.0, *, normal
     return _make_packing(box, x, np.full(nx * ny, radius), i, j, force)
 
 
-def walled_crop(packing, origin=(0.0, 0.0), size=None):
+def walled_crop(packing, origin=(0.0, 0.0), size=None, *, whole_disks: bool = False):
     """A walled frame (``periodic=False``) cut out of a periodic packing, for testing walled analyses.
 
     The frame is [0, w] x [0, h] = the periodic box from ``origin`` (wrapped) of ``size`` (default
-    the whole box). Particles with centres in the frame are kept with their contacts whose bond
+    the whole box). Particles with centres in the frame (``whole_disks``: only those lying wholly inside
+    it, as an experiment's walls hold them) are kept with their contacts whose bond
     does not leave the frame (in the periodic packing its minimum-image bond); the contacts cut
     by the frame edges are dropped and no wall contacts are added. Inside the frame, away from its
     edges, the stress field is the periodic packing's.
@@ -135,6 +136,9 @@ def walled_crop(packing, origin=(0.0, 0.0), size=None):
         raise fail("size", tuple(np.atleast_1d(size)), f"expected (w, h) with 0 < w <= {L[0]:g}, 0 < h <= {L[1]:g}")
     x = np.mod(g.positions - np.asarray(origin, dtype=np.float64), L)
     keep = np.all(x <= size, axis=1)
+    if whole_disks:
+        r = np.asarray(packing.radii, dtype=np.float64)[:, None]
+        keep &= np.all((x - r >= 0) & (x + r <= size), axis=1)
     new = -np.ones(g.n_particles, np.int64)
     new[keep] = np.arange(int(keep.sum()))
     both = keep[g.i] & keep[g.j]
