@@ -11,15 +11,14 @@ Every function takes a packing duck-typed as ``box``, ``positions``, ``radii`` a
 from ._checks import (BalanceCheck, DecompositionCheck, ForceBalance, balance_residual, decomposition, force_balance,
                       decomposition_residual, particle_transform)
 from ._fit import Exponent, FitResult, fit_eta, fit_exponent, fit_growth, fit_nu, jackknife
-from ._directional import (SectorSpectrum, combine_sector_samples, fit_sector_exponents, sector_index,
-                          sector_spectrum)
+from ._directional import (Isotropy, SectorSpectrum, combine_sector_samples, fit_sector_exponents, sector_index,
+                          sector_spectrum, spectrum_isotropy)
 from ._fourier import (fourier_pressure, fourier_stress, fourier_stress_at, fourier_torque,
                        gauss_legendre_error_bound, node_count, nufft_plan_info, wavevectors)
 from ..geometry import minimum_image
 from ._circles import chord_fractions, circle_averages, disk_window
 from ._geometry import ContactGeometry, box_stress, contact_geometry, net_forces, net_torques, pressure
-from ._spectra import (CrossSpectrum, Isotropy, Spectrum, cross_spectrum, density_fields,
-                       pressure_spectrum, spectrum_isotropy, torque_spectrum)
+from ._spectra import CrossSpectrum, Spectrum, cross_spectrum, density_fields, pressure_spectrum, torque_spectrum
 from ._variance import Variance, combine_samples, pressure_variance, torque_variance
 from ._walled import (DEFAULT_MARGIN_DIAMETERS, Region, analysis_region, split_segments, window_1d,
                       windowed_fields)

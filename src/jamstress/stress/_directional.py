@@ -51,24 +51,44 @@ class SectorSpectrum:
         return int(self.per_sample.shape[0])
 
 
-def sector_index(kx, ky, n_sectors: int) -> np.ndarray:
-    """The sector (0 … n_sectors − 1) of each wavevector, sector a centred on θ = aπ/n_sectors (module doc)."""
-    width = np.pi / n_sectors
-    theta = np.mod(np.arctan2(ky, kx) + 0.5 * width, np.pi)
-    return np.minimum((theta / width).astype(np.int64), n_sectors - 1)
+@dataclass(frozen=True)
+class Isotropy:
+    """S_X(|k|, θ) in angular sectors θ = atan2(k_y, k_x) mod π.
+
+    k (B,), theta_edges (n_angles + 1,), S, stderr, counts (B, n_angles);
+    anisotropy (B,) = (max − min)/mean over sectors; chi2 (B,) of the sectors against their
+    weighted mean, with dof (B,) = sectors with data − 1 (χ²/dof ≈ 1 for an isotropic field).
+    """
+
+    k: np.ndarray
+    theta_edges: np.ndarray
+    S: np.ndarray
+    stderr: np.ndarray
+    counts: np.ndarray
+    anisotropy: np.ndarray
+    chi2: np.ndarray
+    dof: np.ndarray
+
+
+def sector_index(kx, ky, n_sectors: int, centred: bool = True) -> np.ndarray:
+    """The sector (0 … n_sectors − 1) of each wavevector: sector a centred on θ = aπ/n_sectors (module doc), or
+    with ``centred=False`` spanning [aπ/n_sectors, (a + 1)π/n_sectors) (``spectrum_isotropy``'s sectors)."""
+    edges = np.linspace(0.0, np.pi, n_sectors + 1)
+    shift = 0.5 * edges[1] if centred else 0.0
+    theta = np.mod(np.arctan2(ky, kx) + shift, np.pi)
+    return np.minimum(np.searchsorted(edges, theta, side="right") - 1, n_sectors - 1)
 
 
 def combine_sector_samples(per_sample: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(S, standard error over samples) from per-sample shell means (n_samples, B, A); the error is NaN with
     fewer than 2 samples in a cell. The mean gives every sample the same weight, as ``pressure_spectrum``."""
     per_sample = np.asarray(per_sample, dtype=float)
-    valid = np.isfinite(per_sample)
-    n = valid.sum(axis=0)
+    n = np.isfinite(per_sample).sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         S = np.where(n > 0, np.nansum(per_sample, axis=0) / np.maximum(n, 1), np.nan)
-        dev = np.where(valid, per_sample - S, 0.0)
-        sd = np.sqrt(np.sum(dev**2, axis=0) / np.maximum(n - 1, 1))
-        err = np.where(n >= 2, sd / np.sqrt(np.maximum(n, 1)), np.nan)
+    err = np.full(S.shape, np.nan)
+    for cell in zip(*np.nonzero(n >= 2)):  # each cell's own nanstd: the bits of pressure_spectrum's errors
+        err[cell] = np.nanstd(per_sample[(slice(None), *cell)], ddof=1) / np.sqrt(n[cell])
     return S, err
 
 
@@ -91,6 +111,11 @@ def sector_spectrum(packings, quantity: str = "pressure", n_sectors: int = 4, n_
         edges = np.asarray(k_edges, dtype=float)
         if edges.ndim != 1 or edges.size < 2 or not np.all(np.diff(edges) > 0) or edges[0] <= 0:
             raise fail("k_edges", list(np.atleast_1d(edges)), "expected increasing positive bin edges")
+    return _sectors(fields, quantity, edges, n_sectors, True, nm)
+
+
+def _sectors(fields: list, quantity: str, edges: np.ndarray, n_sectors: int, centred: bool, nm) -> SectorSpectrum:
+    """The sector spectrum of the samples' amplitudes ``fields`` (``_spectra._sample_fields``) on ``edges``."""
     nb, cells = edges.size - 1, (edges.size - 1) * n_sectors
     half = half_plane(*nm)
     per_sample = np.full((len(fields), nb, n_sectors), np.nan)
@@ -101,7 +126,7 @@ def sector_spectrum(packings, quantity: str = "pressure", n_sectors: int = 4, n_
         power = np.abs(f["Y"][quantity]) ** 2
         ok = (K > 0) & (K >= edges[0]) & (K <= edges[-1])
         cell = (np.clip(np.searchsorted(edges, K, side="right") - 1, 0, nb - 1) * n_sectors +
-                sector_index(KX, KY, n_sectors))
+                sector_index(KX, KY, n_sectors, centred))
         cnt = np.bincount(cell[ok], minlength=cells)
         tot = np.bincount(cell[ok], power[ok], minlength=cells)
         counts += cnt.reshape(nb, n_sectors)
@@ -113,7 +138,8 @@ def sector_spectrum(packings, quantity: str = "pressure", n_sectors: int = 4, n_
             s1 = np.bincount(cell[hk], power[hk], minlength=cells)
             s2 = np.bincount(cell[hk], power[hk] ** 2, minlength=cells)
             with np.errstate(invalid="ignore", divide="ignore"):
-                var = (s2 - s1**2 / nh) / (nh - 1)
+                mean = s1 / nh
+                var = (s2 - nh * mean**2) / (nh - 1)
                 mode_err = np.where(nh >= 2, np.sqrt(np.maximum(var, 0) / nh), np.nan).reshape(nb, n_sectors)
             mode_err = mode_err * f["factor"]
     S, err = combine_sector_samples(per_sample)
@@ -122,8 +148,37 @@ def sector_spectrum(packings, quantity: str = "pressure", n_sectors: int = 4, n_
     else:
         kind = "samples"
     return SectorSpectrum(k=np.sqrt(edges[:-1] * edges[1:]), k_lo=edges[:-1], k_hi=edges[1:],
-                          theta=np.arange(n_sectors) * np.pi / n_sectors, S=S, stderr=err, counts=counts,
-                          per_sample=per_sample, quantity=quantity, error_kind=kind)
+                          theta=np.arange(n_sectors) * np.pi / n_sectors + (0.0 if centred else 0.5 * np.pi / n_sectors),
+                          S=S, stderr=err, counts=counts, per_sample=per_sample, quantity=quantity, error_kind=kind)
+
+
+def spectrum_isotropy(packings, n_bins: int = 8, n_angles: int = 8, n_max=64, tol: float = 1e-10,
+                      k_range=None, quantity: str = "pressure", *, margin=None, window: str = "tukey",
+                      taper: float = 0.5) -> Isotropy:
+    """S_X(|k|, θ) in ``n_angles`` sectors of θ ∈ [0, π), with a χ² test of isotropy per |k| bin.
+
+    Walled frames: windowed amplitudes on the region grid (as ``pressure_spectrum``); the sector
+    errors of a single sample then carry the window's error factor."""
+    if quantity not in CONTACT_WEIGHTS:
+        raise fail("quantity", quantity, f"expected one of {tuple(CONTACT_WEIGHTS)}")
+    if not (isinstance(n_angles, (int, np.integer)) and n_angles >= 2):
+        raise fail("n_angles", n_angles, "must be an integer >= 2")
+    plist = packing_list(packings)
+    nm = _modes(n_max)
+    fields = [_sample_fields(p, n_max, (quantity,), tol, None, margin, window, taper) for p in plist]
+    edges = _default_edges([f["size"] for f in fields], [nm] * len(fields), n_bins, k_range)
+    sec = _sectors(fields, quantity, edges, int(n_angles), False, nm)
+    S, E, C = sec.S, sec.stderr, sec.counts
+    with np.errstate(invalid="ignore", divide="ignore"):
+        good = np.isfinite(S) & np.isfinite(E) & (E > 0)
+        wgt = np.where(good, 1.0 / np.where(good, E, 1.0) ** 2, 0.0)
+        mean = np.sum(wgt * np.where(good, S, 0), axis=1) / np.sum(wgt, axis=1)
+        chi2 = np.sum(np.where(good, ((S - mean[:, None]) / np.where(good, E, 1.0)) ** 2, 0.0), axis=1)
+        dof = np.sum(good, axis=1) - 1
+        aniso = (np.nanmax(S, axis=1) - np.nanmin(S, axis=1)) / np.nanmean(S, axis=1)
+    keep = C.sum(axis=1) > 0
+    return Isotropy(k=sec.k[keep], theta_edges=np.linspace(0.0, np.pi, n_angles + 1), S=S[keep], stderr=E[keep],
+                    counts=C[keep], anisotropy=aniso[keep], chi2=chi2[keep], dof=dof[keep])
 
 
 def _weights_or_none(err: np.ndarray, S: np.ndarray):

@@ -1,5 +1,5 @@
 """Spectra S_X(k) = A⟨|X_k|²⟩ of the pressure and torque density (DESIGN.md §2.7), their
-cross-correlation and the angular isotropy of S_P.
+cross-correlation (by direction, and the isotropy test: ``_directional``).
 
 Shell averages: modes k ≠ 0 are binned by |k| in logarithmic bins; S in a bin is the mean over
 the bin's modes of each sample, then the mean over samples (equal weight per sample).
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import fail
-from ._densities import CONTACT_WEIGHTS, density_fields, half_plane, packing_list
+from ._densities import density_fields, half_plane, packing_list
 from ._fourier import _modes
 from ._geometry import _geometry
 from ._walled import analysis_region, windowed_fields
@@ -77,25 +77,6 @@ class CrossSpectrum:
         return self.cross.S / np.sqrt(self.pressure.S * self.torque.S)
 
 
-@dataclass(frozen=True)
-class Isotropy:
-    """S_X(|k|, θ) in angular sectors θ = atan2(k_y, k_x) mod π.
-
-    k (B,), theta_edges (n_angles + 1,), S, stderr, counts (B, n_angles);
-    anisotropy (B,) = (max − min)/mean over sectors; chi2 (B,) of the sectors against their
-    weighted mean, with dof (B,) = sectors with data − 1 (χ²/dof ≈ 1 for an isotropic field).
-    """
-
-    k: np.ndarray
-    theta_edges: np.ndarray
-    S: np.ndarray
-    stderr: np.ndarray
-    counts: np.ndarray
-    anisotropy: np.ndarray
-    chi2: np.ndarray
-    dof: np.ndarray
-
-
 def _sample_fields(p, n_max, quantities, tol, phi_hat, margin, window, taper) -> dict:
     """Normalised amplitudes Y_q (S = |Y|², cross = Re Y_P Y_τ*) of one sample, periodic or walled.
 
@@ -132,7 +113,7 @@ def _default_edges(boxes, n_max_list, n_bins, k_range):
     return np.geomspace(k_lo * (1 - 1e-9), k_hi * (1 + 1e-9), int(n_bins) + 1)
 
 
-def _binned(samples, edges, quantity, want_map, extra_mask=None):
+def _binned(samples, edges, quantity, want_map):
     """samples: list of (KX, KY, |k|, values (Ny,Nx) real, half-plane mask). Returns Spectrum."""
     nb = edges.size - 1
     per_mean = np.full((len(samples), nb), np.nan)
@@ -141,8 +122,6 @@ def _binned(samples, edges, quantity, want_map, extra_mask=None):
     mode_err = np.full(nb, np.nan)
     for s, (KX, KY, K, val, half) in enumerate(samples):
         ok = (K > 0) & (K >= edges[0]) & (K <= edges[-1])
-        if extra_mask is not None:
-            ok &= extra_mask(KX, KY)
         b = np.clip(np.searchsorted(edges, K[ok], side="right") - 1, 0, nb - 1)
         cnt = np.bincount(b, minlength=nb)
         tot = np.bincount(b, val[ok], minlength=nb)
@@ -246,55 +225,3 @@ def cross_spectrum(packings, n_bins: int = 24, n_max=64, tol: float = 1e-10, k_r
     o = _spectra(packings, ("pressure", "torque", "cross"), n_bins, n_max, tol, k_range, phi_hat, maps, margin,
                  window, taper)
     return CrossSpectrum(cross=o["cross"], pressure=o["pressure"], torque=o["torque"])
-
-
-def spectrum_isotropy(packings, n_bins: int = 8, n_angles: int = 8, n_max=64, tol: float = 1e-10,
-                      k_range=None, quantity: str = "pressure", *, margin=None, window: str = "tukey",
-                      taper: float = 0.5) -> Isotropy:
-    """S_X(|k|, θ) in ``n_angles`` sectors of θ ∈ [0, π), with a χ² test of isotropy per |k| bin.
-
-    Walled frames: windowed amplitudes on the region grid (as ``pressure_spectrum``); the sector
-    errors of a single sample then carry the window's error factor."""
-    if quantity not in CONTACT_WEIGHTS:
-        raise fail("quantity", quantity, f"expected one of {tuple(CONTACT_WEIGHTS)}")
-    if not (isinstance(n_angles, (int, np.integer)) and n_angles >= 2):
-        raise fail("n_angles", n_angles, "must be an integer >= 2")
-    plist = packing_list(packings)
-    nm = _modes(n_max)
-    fields = [_sample_fields(p, n_max, (quantity,), tol, None, margin, window, taper) for p in plist]
-    edges = _default_edges([f["size"] for f in fields], [nm] * len(fields), n_bins, k_range)
-    th_edges = np.linspace(0.0, np.pi, n_angles + 1)
-    half = half_plane(*nm)
-    cols = []
-    for a in range(n_angles):
-        lo, hi = th_edges[a], th_edges[a + 1]
-        mask = lambda KX, KY, lo=lo, hi=hi: (lambda th: (th >= lo) & (th < hi))(np.mod(np.arctan2(KY, KX), np.pi))  # noqa: E731
-        samples = []
-        for f in fields:
-            KX, KY, K = _kmag(f["kx"], f["ky"])
-            samples.append((KX, KY, K, np.abs(f["Y"][quantity]) ** 2, half))
-        sp = _binned(samples, edges, quantity, False, extra_mask=mask)
-        if len(fields) == 1 and fields[0]["factor"] != 1.0:
-            sp = dataclasses.replace(sp, stderr=sp.stderr * fields[0]["factor"])
-        cols.append(sp)
-    nb = edges.size - 1
-    S = np.full((nb, n_angles), np.nan)
-    E = np.full((nb, n_angles), np.nan)
-    C = np.zeros((nb, n_angles), np.int64)
-    kk = np.full(nb, np.nan)
-    centres = np.sqrt(edges[:-1] * edges[1:])
-    for a, sp in enumerate(cols):
-        idx = np.searchsorted(edges, sp.k, side="right") - 1
-        S[idx, a], E[idx, a], C[idx, a] = sp.S, sp.stderr, sp.counts
-    for b in range(nb):
-        kk[b] = centres[b]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        good = np.isfinite(S) & np.isfinite(E) & (E > 0)
-        wgt = np.where(good, 1.0 / np.where(good, E, 1.0) ** 2, 0.0)
-        mean = np.sum(wgt * np.where(good, S, 0), axis=1) / np.sum(wgt, axis=1)
-        chi2 = np.sum(np.where(good, ((S - mean[:, None]) / np.where(good, E, 1.0)) ** 2, 0.0), axis=1)
-        dof = np.sum(good, axis=1) - 1
-        aniso = (np.nanmax(S, axis=1) - np.nanmin(S, axis=1)) / np.nanmean(S, axis=1)
-    keep = C.sum(axis=1) > 0
-    return Isotropy(k=kk[keep], theta_edges=th_edges, S=S[keep], stderr=E[keep], counts=C[keep],
-                    anisotropy=aniso[keep], chi2=chi2[keep], dof=dof[keep])
