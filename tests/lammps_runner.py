@@ -165,6 +165,8 @@ def run_lammps(
     deform_scale=None,
     continuous=True,
     cmdargs=None,
+    boundary="p p p",
+    extra_commands=(),
 ):
     """Run LAMMPS ``gran/hertz/history`` on a 2D periodic disk system.
 
@@ -207,6 +209,9 @@ def run_lammps(
     W_s / (2 A_s') with the virial W_s of the step-s forces and the
     post-rescale area A_s' = f^2 A_s.
 
+    ``boundary`` is LAMMPS' boundary command's argument; ``extra_commands`` come after the pair style (walls:
+    ``HertzMindlin.lammps_wall_commands`` under ``boundary="f f p"``).
+
     Pure shear (``deform_scale=(Sx, Sy)``, optional, instead of compression): ``fix deform 1 x scale Sx
     y scale Sy remap x`` over the whole run (``start 0 stop n_steps``): L(s) = L0 (1 + (S − 1) s/n_steps),
     applied at the end of each step and about the box centre, as the compression above.
@@ -244,7 +249,7 @@ def run_lammps(
                     "units lj",
                     "atom_style sphere",
                     "dimension 2",
-                    "boundary p p p",
+                    f"boundary {boundary}",
                     "comm_modify vel yes",
                     f"read_data {data}",
                 ]
@@ -256,6 +261,7 @@ def run_lammps(
                 "neigh_modify delay 0 every 1 check yes",
                 *(pair_commands or [f"pair_style gran/hertz/history {_f(kn)} {_null(kt)} {_f(gamma_n)} "
                                     f"{_null(gamma_t)} {_f(mu)} {int(dampflag)}", "pair_coeff * *"]),
+                *extra_commands,
                 "fix 1 all nve/sphere disc",
                 "fix 2 all enforce2d",
                 f"timestep {_f(dt)}",

@@ -94,3 +94,70 @@ def test_trajectory_matches_lammps_step_by_step(case):
     d = naive.min_image(sim.positions[c.i] - sim.positions[c.j], sim.box)
     pressure = np.sum(c.force * d) / (2 * sim.box[0] * sim.box[1])
     assert abs(pressure - ref["pressure_virial"][-1]) <= 1e-9 * abs(pressure)
+
+
+
+def _walled_run(mu: float, n_steps: int):
+    """A walled frame of 300 disks pressed into all four walls, sliding and spinning on them, run by jamstress and
+    by LAMMPS ``fix wall/gran hertz/history`` xplane + yplane (``boundary f f p``, in the engine's padded box)."""
+    model = js.HertzMindlin(kn=2e5, mu=mu, gamma_n=40.0, lever_arm="lammps")
+    p0 = overlapping_packing(n=300, phi=0.86, seed=22, v_scale=1.5, w_scale=3.0)
+    frame = (p0.box[0] + 0.6, p0.box[1] + 0.6)  # every centre at least 0.3 from a wall: overlaps up to 0.19
+    walled = js.Packing(box=frame, positions=p0.positions + 0.3, radii=p0.radii, velocities=p0.velocities,
+                        omegas=p0.omegas, periodic=False)
+    probe = js.Simulation(walled, model, dt=DT, skin=0.1, check_dt=False)
+    box, planes = probe.engine_state.box, probe.engine_state.walls.planes
+    engine_positions = np.empty_like(walled.positions)
+    engine_positions[probe.engine_order] = probe.engine_state.pos  # the frame + the margin, as the engine rounds it
+    ref = lammps_runner.run_lammps(box, engine_positions, walled.radii, walled.velocities, walled.omegas,
+                                   pair_commands=model.lammps_pair_commands(), dt=DT, n_steps=n_steps, every=1,
+                                   skin=0.1, boundary="f f p", extra_commands=model.lammps_wall_commands(planes))
+    sim = js.Simulation(walled.replace(masses=ref["masses"], inertia=None), model, dt=DT, skin=0.1, check_dt=False)
+    for s in range(n_steps + 1):
+        if s:
+            sim.run(1)
+        got = np.empty_like(engine_positions)
+        got[sim.engine_order] = sim.engine_state.pos
+        errors = {"positions": np.abs(got - ref["positions"][s]).max() / max(box),
+                  "forces": _relative(sim.forces, ref["forces"][s], np.abs(ref["forces"]).max()),
+                  "torques": _relative(sim.torques, ref["torques"][s], np.abs(ref["torques"]).max())}
+        yield s, sim, errors
+
+
+def test_walled_frame_matches_fix_wall_gran():
+    """Frictionless disks and walls: the walls' Hertz force and damping, and the wall pass after the pair sums,
+    as LAMMPS computes them, over 2000 steps with disks meeting and leaving all four walls."""
+    worst, early, met = {}, 0.0, set()
+    for s, sim, errors in _walled_run(0.0, N_STEPS):
+        for name, err in errors.items():
+            worst[name] = max(worst.get(name, 0.0), err)
+        if s <= FIRST_STEPS:
+            early = max(early, *errors.values())
+        if s % 100 == 0:
+            met.update(sim.wall_contacts.i.tolist())
+    print({k: f"{v:.2e}" for k, v in worst.items()}, "first steps", f"{early:.1e}", "disks that met a wall", len(met))
+    assert early <= 1e-12
+    assert worst["positions"] <= 1e-9
+    assert worst["forces"] <= 1e-7 and worst["torques"] <= 1e-7
+    assert len(met) > 30
+
+
+def test_frictional_walls_match_lammps_until_a_wall_contact_slides():
+    """Frictional walls: round-off agreement, rotation and tangential springs included, up to the first step on
+    which a wall contact slides; there LAMMPS 2025.7.22 rescales the spring without the contact radius
+    (contact_law.hertz_mindlin_wall), and the trajectories part. If a LAMMPS release fixes that, this fails:
+    then the frictional case joins the frictionless one above."""
+    mu = 0.5
+    slid_at = None
+    for s, sim, errors in _walled_run(mu, 40):
+        if slid_at is None:
+            assert max(errors.values()) <= 1e-12, (s, errors)
+            w = sim.wall_contacts
+            normal_axis = np.where(np.abs(w.point[:, 0] - sim.positions[w.i, 0]) > 0, 0, 1)
+            fn = w.force[np.arange(len(w)), normal_axis]
+            ft = w.force[np.arange(len(w)), 1 - normal_axis]
+            if np.any(np.abs(ft) >= mu * np.abs(fn) * (1 - 1e-9)):
+                slid_at = s
+        elif s == slid_at + 1:
+            assert errors["forces"] > 1e-6, errors  # LAMMPS' spring is short by √(δR_i) from here on
+    assert slid_at is not None

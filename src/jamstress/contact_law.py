@@ -185,6 +185,66 @@ def hertz_mindlin_pair(dx, dy, dvx, dvy, wi, wj, ri, rj, mi, mj, sx, sy,
 pair_law_cpu = numba.njit(cache=True)(hertz_mindlin_pair)
 
 
+def hertz_mindlin_wall(dx, dy, vx, vy, w, r_i, m_i, sx, sy, kn, kt, damp_n, damp_t, mu, lever, dt, update_history):
+    """Force and torque of a flat wall on disk i and its new tangential spring (DAMPING_VISCOELASTIC only).
+
+    LAMMPS ``fix wall/gran hertz/history`` step by step: the wall is a disk of infinite radius and mass at
+    rest, so R* = R_i and m_eff = m_i in the law of ``hertz_mindlin_pair``; the slip and torque arm is R_i
+    under LEVER_LAMMPS and the centre–wall distance r otherwise (the contact point lies on the wall). A sliding
+    contact's spring is rescaled as the pair law's, so that its trial force stays on the Coulomb cap. LAMMPS
+    2025.7.22 (the PyPI build) rescales it as −(F_t + damping)/k_t, without the contact radius √(δR_i), which
+    leaves the spring a factor √(δR_i) short (measured, tests/test_lammps_parity.py); its pair style and the
+    later ``gran_tangential_classic`` divide by k_t √(δR_i), as here.
+
+    dx, dy : x_i − its foot on the wall (the wall's outward normal times r);  vx, vy : v_i;  w : ω_z of i
+    r_i, m_i : radius and mass of i;  sx, sy : the disk's spring with this wall;  the rest as the pair law.
+    Returns (touching, fx, fy, torque, sx, sy), zeros when r ≥ R_i.
+    """
+    rsq = dx * dx + dy * dy
+    if rsq >= r_i * r_i:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+    r = math.sqrt(rsq)
+    rinv = 1.0 / r
+    rsqinv = 1.0 / rsq
+    vnnr = vx * dx + vy * dy
+    vtx = vx - dx * vnnr * rsqinv
+    vty = vy - dy * vnnr * rsqinv
+    arm = r_i if lever == LEVER_LAMMPS else r
+    wr = arm * w * rinv
+    damp = m_i * damp_n * vnnr * rsqinv
+    ccel = kn * (r_i - r) * rinv - damp
+    polyhertz = math.sqrt((r_i - r) * r_i)
+    ccel *= polyhertz
+    vtrx = vtx + dy * wr
+    vtry = vty - dx * wr
+    if update_history:
+        sx += vtrx * dt
+        sy += vtry * dt
+    shrmag = math.sqrt(sx * sx + sy * sy)
+    rsht = (sx * dx + sy * dy) * rsqinv
+    if update_history:
+        sx -= rsht * dx
+        sy -= rsht * dy
+    fsx = -polyhertz * (kt * sx + m_i * damp_t * vtrx)
+    fsy = -polyhertz * (kt * sy + m_i * damp_t * vtry)
+    fs = math.sqrt(fsx * fsx + fsy * fsy)
+    fn = mu * abs(ccel * r)
+    if fs > fn:
+        if shrmag != 0.0:
+            sx = (fn / fs) * (sx + m_i * damp_t * vtrx / kt) - m_i * damp_t * vtrx / kt
+            sy = (fn / fs) * (sy + m_i * damp_t * vtry / kt) - m_i * damp_t * vtry / kt
+            fsx *= fn / fs
+            fsy *= fn / fs
+        else:
+            fsx = 0.0
+            fsy = 0.0
+    tor = rinv * (dx * fsy - dy * fsx)
+    return True, dx * ccel + fsx, dy * ccel + fsy, -(arm * tor), sx, sy
+
+
+wall_law_cpu = numba.njit(cache=True)(hertz_mindlin_wall)
+
+
 def spring_from_force(d, dv, wi, wj, ri, rj, mi, mj, force, kn, kt, damp_n, damp_t, lever, damping):
     """The tangential spring ξ (seen from i) for which the law above gives ``force``: its inverse in ξ.
 

@@ -17,7 +17,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import njit_variant
-from .contact_law import pair_law_cpu, pair_law_inline
+from .contact_law import pair_law_cpu, pair_law_inline, wall_law_cpu
 from .geometry import min_image as _min_image
 from .neighbors import (build_pairs, build_pairs_serial, rebuild_threshold,  # noqa: F401
                         transfer_history, transfer_history_serial, transpose_pairs, wrap_positions)
@@ -39,6 +39,21 @@ class PairList(NamedTuple):
     touch: np.ndarray        # (P,) bool: touching at the last evaluation
 
 
+class Walls(NamedTuple):
+    """Flat walls x = x_lo, x_hi and y = y_lo, y_hi inside the periodic box (engine coordinates) and each disk's
+    state with them, as LAMMPS ``fix wall/gran … xplane lo hi`` and ``… yplane``:
+    a disk meets the nearer wall of each axis, one tangential history per disk and axis. ``planes`` of
+    shape (0,): no walls (every kernel then runs as it always did: ``no_walls``)."""
+    planes: np.ndarray  # (4,) x_lo, x_hi, y_lo, y_hi
+    spring: np.ndarray  # (N, 2, 2) tangential history of each disk with its x wall and with its y wall
+    force: np.ndarray   # (N, 2, 2) force of the x wall and of the y wall on each disk at the last evaluation
+
+
+def no_walls() -> Walls:
+    """The Walls of a periodic system: none."""
+    return Walls(np.zeros(0), np.zeros((0, 2, 2)), np.zeros((0, 2, 2)))
+
+
 class EngineState(NamedTuple):
     """Every array the next step reads, per particle in engine order (N,) or (N, 2); kernels take it whole."""
     pos: np.ndarray        # (N, 2) positions, wrapped into [0, L)
@@ -54,6 +69,7 @@ class EngineState(NamedTuple):
     pos_build: np.ndarray  # (N, 2) positions at the last pair-list build
     box_build: np.ndarray  # (2,) box at the last pair-list build
     pairs: PairList
+    walls: Walls
 
 
 class LawParameters(NamedTuple):
@@ -151,6 +167,43 @@ def _kick_drift_impl(pos, vel, omega, force, torque, kick_v, kick_w, dt, pos_bui
         uy = pos[p, 1] - scale_y * pos_build[p, 1]
         worst = max(worst, ux * ux + uy * uy)
     return worst
+
+
+def _walls_and_kick_impl(pos, vel, omega, radii, mass, planes, wall_spring, wall_force, force, torque, kick_v,
+                         kick_w, kn, kt, damp_n, damp_t, mu, lever, dt, update_history, kick, keep, damped):
+    """Add each wall's force and torque to ``force``, ``torque`` (the pair sums), x wall before y wall, as LAMMPS'
+    fixes add theirs after the pair style; store them and the springs in ``wall_force``, ``wall_spring``; then,
+    with ``kick``, the second half kick (and damping) of every particle. Returns (max |F|², max |τ|)."""
+    f2 = 0.0
+    t1 = 0.0
+    for p in prange(pos.shape[0]):
+        for axis in range(2):
+            below = pos[p, axis] - planes[2 * axis]
+            above = planes[2 * axis + 1] - pos[p, axis]
+            d = below if below < above else -above
+            dx = d if axis == 0 else 0.0
+            dy = 0.0 if axis == 0 else d
+            _, fx, fy, tq, sx, sy = wall_law_cpu(dx, dy, vel[p, 0], vel[p, 1], omega[p], radii[p], mass[p],
+                                                 wall_spring[p, axis, 0], wall_spring[p, axis, 1], kn, kt, damp_n,
+                                                 damp_t, mu, lever, dt, update_history)
+            force[p, 0] += fx
+            force[p, 1] += fy
+            torque[p] += tq
+            wall_force[p, axis, 0] = fx
+            wall_force[p, axis, 1] = fy
+            wall_spring[p, axis, 0] = sx
+            wall_spring[p, axis, 1] = sy
+        if kick:
+            vel[p, 0] += kick_v[p] * force[p, 0]
+            vel[p, 1] += kick_v[p] * force[p, 1]
+            omega[p] += kick_w[p] * torque[p]
+            if damped:
+                vel[p, 0] *= keep
+                vel[p, 1] *= keep
+                omega[p] *= keep
+        f2 = max(f2, force[p, 0] * force[p, 0] + force[p, 1] * force[p, 1])
+        t1 = max(t1, abs(torque[p]))
+    return f2, t1
 
 
 PAIR_BLOCK = 128  # listed pairs per vectorised block of the dense kernels (the scratch stays in L1; measured)
@@ -400,6 +453,8 @@ gather = njit_variant(_gather_impl, "gather", parallel=True)
 gather_serial = njit_variant(_gather_impl, "gather_serial")
 _kick_drift = njit_variant(_kick_drift_impl, "_kick_drift", parallel=True)
 _kick_drift_serial = njit_variant(_kick_drift_impl, "_kick_drift_serial")
+_walls_and_kick = njit_variant(_walls_and_kick_impl, "_walls_and_kick", parallel=True)
+_walls_and_kick_serial = njit_variant(_walls_and_kick_impl, "_walls_and_kick_serial")
 
 
 @numba.njit(cache=True)
@@ -616,10 +671,35 @@ def renumber_pairs(pairs, rank):
 
 @numba.njit(cache=True)
 def evaluate(state, law, update_history, parallel):
-    """Pair forces and their per-particle sums at the current state, without moving anything
-    (``update_history`` False: LAMMPS' setup force call, which neither increments nor projects ξ)."""
+    """Pair forces and their per-particle sums, plus the forces of the state's walls, at the current state,
+    without moving anything (``update_history`` False: LAMMPS' setup force call, which neither increments nor
+    projects ξ)."""
     s = state
-    q = s.pairs
+    _pair_sums(s, s.pairs, law, update_history, parallel)
+    if s.walls.planes.shape[0]:
+        _wall_pass(s, law, update_history, False, 1.0, False, parallel)
+
+
+@numba.njit(cache=True)
+def _wall_pass(state, law, update_history, kick, keep, damped, parallel):
+    """``_walls_and_kick`` (threaded) or its serial variant on the state's walls; returns (max |F|², max |τ|)."""
+    s = state
+    w = s.walls
+    if parallel:
+        return _walls_and_kick(s.pos, s.vel, s.omega, s.radii, s.mass, w.planes, w.spring, w.force, s.force, s.torque,
+                               s.kick_v, s.kick_w, law.kn, law.kt, law.damp_n, law.damp_t, law.mu, law.lever, law.dt,
+                               update_history, kick, keep, damped)
+    return _walls_and_kick_serial(s.pos, s.vel, s.omega, s.radii, s.mass, w.planes, w.spring, w.force, s.force,
+                                  s.torque, s.kick_v, s.kick_w, law.kn, law.kt, law.damp_n, law.damp_t, law.mu,
+                                  law.lever, law.dt, update_history, kick, keep, damped)
+
+
+@numba.njit(cache=True)
+def _pair_sums(state, pairs, law, update_history, parallel):
+    """Every pair of ``pairs`` (the state's pair list, or one rebuilt since) into its slot, then the
+    per-particle sums into the state's force and torque (the unfused kernels)."""
+    s = state
+    q = pairs
     if parallel:
         pair_forces(s.pos, s.vel, s.omega, s.radii, s.mass, s.box, q.row_start, q.partner, q.spring, law.kn,
                     law.kt, law.damp_n, law.damp_t, law.mu, law.lever, law.damping, law.dt, update_history,
@@ -642,6 +722,7 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
     ``window`` > 0 (serial only) steps sparsely: every ``window`` steps, after a rebuild and
     whenever a drift speed exceeds the bound, ``_select_active`` picks the particles that may
     touch; while fewer than half are active only their pairs are evaluated. Same bits as 0.
+    With walls (``state.walls``), each step evaluates the pairs, then the walls, then kicks (unfused, dense).
     """
     pos = state.pos
     vel = state.vel
@@ -662,7 +743,9 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
     sparse_steps = 0
     tol2 = force_tol * force_tol
     n = pos.shape[0]
-    sparse = window > 0 and not parallel
+    walls = state.walls
+    walled = walls.planes.shape[0] > 0
+    sparse = window > 0 and not parallel and not walled
     active = np.zeros(n, np.bool_)
     members = np.empty(n if sparse else 0, np.int64)
     n_active = n
@@ -699,7 +782,10 @@ def run_steps(state, law, n_steps, force_tol, skin, r_max, parallel, keep, dampe
             pair_row = pair_rows(row_start)
             n_active = n  # the new pair slots are all evaluated once, then the active set is reselected
             left = 1
-        if sparse and 2 * n_active < n:
+        if walled:
+            _pair_sums(state, pairs, law, True, parallel)
+            f2, t1 = _wall_pass(state, law, True, True, keep, damped, parallel)
+        elif sparse and 2 * n_active < n:
             f2, t1, fastest = _forces_and_kick_active(pos, vel, omega, radii, mass, box, row_start, partner, spring,
                                                       kn, kt, damp_n, damp_t, mu, lever, damping, dt, pair_force, touch,
                                                       force, torque, kick_v, kick_w, keep, damped, active,

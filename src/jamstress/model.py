@@ -162,6 +162,16 @@ class HertzMindlin:
                 f"pair_coeff * * hertz {self.kn!r} {self.restitution!r} damping {self.damping} "
                 f"tangential mindlin {self.effective_kt!r} {self.effective_x_gamma_t!r} {self.mu!r}"]
 
+    def lammps_wall_commands(self, planes) -> list[str]:
+        """LAMMPS ``fix wall/gran hertz/history`` commands of flat walls at x = planes[0], planes[1] and
+        y = planes[2], planes[3] with this model's constants: what a walled ``Simulation`` computes (under
+        ``boundary f f p``; the viscoelastic family only)."""
+        if self.damping != "viscoelastic":
+            raise fail("damping", self.damping, "fix wall/gran hertz/history has the viscoelastic damping only")
+        args = self.lammps_pair_commands()[0].split(maxsplit=2)[2]
+        return [f"fix wall_{axis} all wall/gran hertz/history {args} {axis}plane {float(planes[2 * k])!r} {float(planes[2 * k + 1])!r}"
+                for k, axis in enumerate("xy")]
+
     def to_dict(self) -> dict:
         """The fields; the restitution family's three only where they are used (older files lack them)."""
         d = asdict(self)

@@ -77,12 +77,18 @@ def _contact_overlaps(packing: Packing) -> tuple:
 
 def elastic_energy(packing: Packing, model: HertzMindlin) -> float:
     """Σ over ``packing.contacts`` of (2/5) k_n √R* δ^{5/2} + ½ k_t √(R*δ) |ξ|² (module docstring); the overlaps
-    from the packing's positions, the springs as stored."""
+    from the packing's positions, the springs as stored. A walled frame adds the normal energy of every disk's
+    overlap with the nearer wall of each axis, from the positions (R* = R_i; a Packing keeps no wall springs)."""
+    energy = 0.0
+    if not packing.periodic:
+        x, r = packing.positions, packing.radii[:, None]
+        delta = np.maximum(r - np.minimum(x, np.asarray(packing.box) - x), 0.0)
+        energy = float(np.sum(0.4 * model.kn * np.sqrt(r * delta) * delta * delta))
     if len(packing.contacts) == 0:
-        return 0.0
+        return energy
     _, delta, root = _contact_overlaps(packing)
-    return float(np.sum(0.4 * model.kn * root * delta * delta +
-                        0.5 * model.effective_kt * root * np.sum(packing.contacts.spring**2, axis=1)))
+    return energy + float(np.sum(0.4 * model.kn * root * delta * delta +
+                                 0.5 * model.effective_kt * root * np.sum(packing.contacts.spring**2, axis=1)))
 
 
 def affine_bulk_modulus(packing: Packing, model: HertzMindlin, pressure: float) -> float:
@@ -183,10 +189,10 @@ class Shearer(protocol_run.CycleProtocol):
 
     def _observe(self, steps: int, converged: bool, released: float) -> dict:
         """Log the relaxed state; ``released``: the elastic energy the cycle's relaxations released."""
-        from .stress import box_stress  # here: ``import jamstress`` loads the stress package on first use only
+        from .stress import box_stress, wall_stress  # here: ``import jamstress`` loads the stress package on first use
 
         packing = self.sim.packing
-        sigma = box_stress(packing) if len(packing.contacts) else np.zeros((2, 2))
+        sigma = (box_stress(packing) if len(packing.contacts) else np.zeros((2, 2))) + wall_stress(packing)
         energy = elastic_energy(packing, self.model)
         seen = self.engine.observe()
         return self._append({"cycle": self.cycle, "strain": self.strain, "md_steps": steps,
@@ -254,9 +260,9 @@ def shear(packing: Packing, model: HertzMindlin, *, checkpoint=None, checkpoint_
         raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
     if not isinstance(model, HertzMindlin):
         raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
-    if not packing.periodic:
-        raise fail("packing.periodic", False, "shear deforms a periodic box; walled frames are not built yet")
     s = shear_settings_from(**settings)
+    if not packing.periodic and s.hold_pressure is not None:
+        raise fail("hold_pressure", s.hold_pressure, "a walled frame shears at constant area only")
     return Shearer(packing, model, s, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
                    progress=progress, threads=threads).run()
 

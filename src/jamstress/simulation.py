@@ -11,7 +11,7 @@ from . import backends, engine, h5, interrupts
 from .errors import JamstressError, fail
 from .model import HertzMindlin
 from .neighbors import spatial_order
-from .packing import INERTIA_FACTOR, Contacts, Packing
+from .packing import INERTIA_FACTOR, Contacts, Packing, WallContacts
 
 
 ACTIVE_WINDOW = 64  # steps between selections of the active set (sparse serial stepping, exact)
@@ -60,11 +60,15 @@ class Simulation:
                  backend: str = "numba", active_window: int | None = None, sort: str = "once"):
         if not isinstance(packing, Packing):
             raise fail("packing", type(packing).__name__, "expected a jamstress.Packing")
-        if not packing.periodic:
-            raise fail("packing.periodic", False, "the engine simulates periodic packings only")
         if not isinstance(model, HertzMindlin):
             raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
         self.backend = backends.get(backend).name
+        if not packing.periodic:
+            if self.backend != "numba":
+                raise fail("backend", backend, "walled packings run on the numba engine only")
+            if model.damping != "viscoelastic":
+                raise fail("model.damping", model.damping, "walls follow fix wall/gran hertz/history: "
+                           "the viscoelastic damping only")
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise fail("dt", dt, "the time step must be a positive number")
         r_min = float(packing.radii.min())
@@ -72,7 +76,11 @@ class Simulation:
         if not (math.isfinite(self.skin) and self.skin > 0):
             raise fail("skin", skin, "the Verlet skin must be positive")
         cut = 2.0 * float(packing.radii.max()) + self.skin
-        if min(packing.box) <= 2.0 * cut:
+        # a walled frame [0, Lx] x [0, Ly] runs inside a periodic box wider by ``cut`` on each side: no pair
+        # reaches across the periodic boundary, and the walls stand at cut and cut + L
+        self._margin = 0.0 if packing.periodic else cut
+        frame = np.array(packing.box, dtype=np.float64)
+        if min(packing.box) + 2.0 * self._margin <= 2.0 * cut:
             # keep the minimum image unique for every listed pair
             self.skin = 0.99 * (0.5 * min(packing.box) - 2.0 * float(packing.radii.max()))
         if threads is None:
@@ -99,8 +107,8 @@ class Simulation:
         if not (isinstance(active_window, (int, np.integer)) and active_window >= 0):
             raise fail("active_window", active_window, "must be a non-negative integer (steps)")
         self.active_window = int(active_window)
-        box = np.array(packing.box, dtype=np.float64)
-        positions = packing.positions.copy()
+        box = frame + 2.0 * self._margin
+        positions = packing.positions + self._margin
         engine.wrap_positions(positions, box)
         n = packing.n
         self._order = (np.arange(n, dtype=np.int64) if sort == "off"
@@ -114,7 +122,7 @@ class Simulation:
             pos=pos, vel=np.ascontiguousarray(packing.velocities[o]), omega=packing.omegas[o].copy(),
             force=np.zeros((n, 2)), torque=np.zeros(n), radii=packing.radii[o].copy(), mass=packing.masses[o].copy(),
             kick_v=kick_v[o].copy(), kick_w=kick_w[o].copy(), box=box, pos_build=pos.copy(), box_build=box.copy(),
-            pairs=engine.empty_pair_list(n))
+            pairs=engine.empty_pair_list(n), walls=self._new_walls(frame, n))
         self._inertia = packing.inertia[o].copy()
         self._with_threads(self._setup, packing.contacts)
         self._sorted_spread = self._pair_spread()
@@ -131,6 +139,18 @@ class Simulation:
         if np.array_equal(packing.inertia, factor * packing.masses * packing.radii * packing.radii):
             return kick_v, (half / factor) / r2m
         return kick_v, half / packing.inertia
+
+    def _new_walls(self, frame: np.ndarray, n: int) -> engine.Walls:
+        """The frame's four walls at rest, springs zero (a walled packing keeps no wall history); none if periodic."""
+        if not self._margin:
+            return engine.no_walls()
+        m = self._margin
+        return engine.Walls(np.array([m, m + frame[0], m, m + frame[1]]), np.zeros((n, 2, 2)), np.zeros((n, 2, 2)))
+
+    @property
+    def walled(self) -> bool:
+        """True for a walled frame (a packing with ``periodic=False``): flat walls, as LAMMPS ``fix wall/gran``."""
+        return self._margin > 0.0
 
     def _sort_cell(self) -> float:
         return 2.0 * self.r_max
@@ -214,12 +234,17 @@ class Simulation:
         self._state = engine.EngineState(
             pos=s.pos[perm], vel=s.vel[perm], omega=s.omega[perm], force=s.force[perm], torque=s.torque[perm],
             radii=s.radii[perm], mass=s.mass[perm], kick_v=s.kick_v[perm], kick_w=s.kick_w[perm], box=s.box,
-            pos_build=s.pos_build[perm], box_build=s.box_build, pairs=pairs)
+            pos_build=s.pos_build[perm], box_build=s.box_build, pairs=pairs, walls=self._permuted_walls(perm))
         self._inertia = self._inertia[perm]
         self._order = self._order[perm]
         self._rank[self._order] = np.arange(perm.shape[0])
         self._sorted_spread = self._pair_spread()
         self.sorts += 1
+
+    def _permuted_walls(self, perm: np.ndarray) -> engine.Walls:
+        """The walls' per-disk state after engine index perm[k] became k."""
+        w = self._state.walls
+        return w if not self.walled else engine.Walls(w.planes, w.spring[perm], w.force[perm])
 
     def _run(self, n_steps: int, force_tol: float) -> int:
         offload = backends.load(self.backend)  # None: the CPU engine below; else imported on first use
@@ -266,29 +291,41 @@ class Simulation:
         """Scale box and positions affinely by (factor_x, factor_y) about the origin (box lo = 0).
 
         Like LAMMPS ``fix deform … remap x`` at the end of a step: forces are not recomputed
-        until the next step; velocities are not remapped.
+        until the next step; velocities are not remapped. A walled frame scales with its walls
+        about the frame's corner (0, 0), and its next step rebuilds the pair list (the same bits).
         """
         fy = factor_x if factor_y is None else factor_y
         for name, f in (("factor_x", factor_x), ("factor_y", fy)):
             if not (isinstance(f, (int, float)) and math.isfinite(f) and f > 0):
                 raise fail(name, f, "the scale factor must be a positive number")
         s = self._state
-        new_box = s.box * np.array([factor_x, fy])
+        m = self._margin
+        factors = np.array([factor_x, fy])
+        frame = (s.walls.planes[1::2] - m) * factors if self.walled else s.box * factors
+        new_box = frame + 2.0 * m
         if np.any(new_box < 2.0 * (2.0 * self.r_max + self.skin)):
             raise fail("box", tuple(new_box), "too small for the neighbor list (two interaction ranges)")
-        s.pos[:, 0] *= factor_x
-        s.pos[:, 1] *= fy
+        if not self.walled:
+            s.pos[:, 0] *= factor_x
+            s.pos[:, 1] *= fy
+            s.box[:] = new_box
+            return
+        s.pos[:, 0] = m + factor_x * (s.pos[:, 0] - m)
+        s.pos[:, 1] = m + fy * (s.pos[:, 1] - m)
         s.box[:] = new_box
+        s.walls.planes[1::2] = m + frame
+        s.pos_build[:, :] = np.inf  # the next step rebuilds the pair list (the same bits); until then the views
+        # keep the last evaluation's contacts, as a periodic deform does
 
     # per-particle views, in the order of the packing given (read-only copies; assign a whole array to change one)
     @property
     def positions(self) -> np.ndarray:
-        """(N, 2) positions, wrapped into the box."""
-        return self._user(self._state.pos)
+        """(N, 2) positions, wrapped into the box (a walled frame: in the frame's coordinates)."""
+        return self._user(self._state.pos - self._margin if self.walled else self._state.pos)
 
     @positions.setter
     def positions(self, value) -> None:
-        self._set_user("positions", value, self._state.pos.shape)
+        self._set_user("positions", np.asarray(value, dtype=np.float64) + self._margin, self._state.pos.shape)
 
     @property
     def velocities(self) -> np.ndarray:
@@ -310,7 +347,7 @@ class Simulation:
 
     @property
     def forces(self) -> np.ndarray:
-        """(N, 2) contact forces of the last evaluation."""
+        """(N, 2) contact forces of the last evaluation (the walls' included)."""
         return self._user(self._state.force)
 
     @property
@@ -332,8 +369,8 @@ class Simulation:
 
     @property
     def box(self) -> np.ndarray:
-        """(2,) box lengths (a read-only copy)."""
-        box = self._state.box.copy()
+        """(2,) box lengths (a walled frame: the distances between its walls; a read-only copy)."""
+        box = self._state.walls.planes[1::2] - self._margin if self.walled else self._state.box.copy()
         box.flags.writeable = False
         return box
 
@@ -362,13 +399,37 @@ class Simulation:
                         spring=(sign * q.spring[t])[by_pair])
 
     @property
+    def wall_contacts(self) -> WallContacts:
+        """Disks touching a wall (indices of the packing given, x walls before y walls, each by index) with
+        the contact point on the wall (frame coordinates) and the wall's force on the disk."""
+        if not self.walled:
+            return WallContacts.empty()
+        w = self._state.walls
+        pos = self.positions
+        planes = w.planes - self._margin
+        force = np.empty_like(w.force)
+        force[self._order] = w.force
+        i, point, f = [], [], []
+        for axis in (0, 1):
+            touching = np.nonzero(np.any(force[:, axis] != 0.0, axis=1))[0]
+            lo, hi = planes[2 * axis], planes[2 * axis + 1]
+            foot = pos[touching].copy()
+            foot[:, axis] = np.where(pos[touching, axis] - lo < hi - pos[touching, axis], lo, hi)
+            i.append(touching)
+            point.append(foot)
+            f.append(force[touching, axis])
+        return WallContacts(i=np.concatenate(i), point=np.concatenate(point), force=np.concatenate(f))
+
+    @property
     def packing(self) -> Packing:
-        """The current state as a Packing (copies), contacts included."""
+        """The current state as a Packing (copies), contacts included (a walled frame: ``periodic=False``,
+        its wall contacts too)."""
         meta = self._meta
-        return Packing(box=tuple(self._state.box), positions=self.positions.copy(), radii=self.radii.copy(),
+        return Packing(box=tuple(self.box), positions=self.positions.copy(), radii=self.radii.copy(),
                        velocities=self.velocities.copy(), omegas=self.omegas.copy(), masses=self.masses.copy(),
                        inertia=self.inertia.copy(), ids=meta["ids"].copy(), contacts=self.contacts,
-                       convention=meta["convention"], density=meta["density"], metadata=dict(meta["metadata"]))
+                       convention=meta["convention"], density=meta["density"], metadata=dict(meta["metadata"]),
+                       periodic=not self.walled, wall_contacts=self.wall_contacts if self.walled else None)
 
     @property
     def pair_count(self) -> int:
@@ -379,21 +440,28 @@ class Simulation:
         """Pressure (contact virial, DESIGN.md §2.5), contact numbers and sliding contacts of the current state.
 
         Z = 2·contacts/N; ``z_mechanical`` excludes rattlers, removed iteratively: particles with
-        fewer than 3 contacts (μ = 0) or 2 contacts (μ > 0) among the remaining ones.
+        fewer than 3 contacts (μ = 0) or 2 contacts (μ > 0) among the remaining ones. A walled frame's
+        pressure is that of the frame's area, its wall contacts in the virial (F_w · (x_i − foot)); Z counts
+        pairs only, and ``wall_contacts`` counts the disks' wall contacts.
         """
         min_contacts = 3 if self.model.mu == 0.0 else 2
         virial, contacts, sliding, kept, kept_contacts = engine.contact_statistics(self._state, self.model.mu,
                                                                                    min_contacts)
         n = self._order.shape[0]
-        box = self._state.box
-        return {"pressure": virial / (2.0 * box[0] * box[1]), "contacts": contacts,
+        box = self.box
+        walls = {}
+        if self.walled:
+            w = self.wall_contacts
+            virial += float(np.sum(w.force * (self.positions[w.i] - w.point)))
+            walls = {"wall_contacts": len(w)}
+        return {**walls, "pressure": virial / (2.0 * box[0] * box[1]), "contacts": contacts,
                 "z": 2.0 * contacts / n, "z_mechanical": 2.0 * kept_contacts / kept if kept else 0.0,
                 "rattler_fraction": 1.0 - kept / n, "sliding_fraction": sliding / contacts if contacts else 0.0}
 
     @property
     def packing_fraction(self) -> float:
-        s = self._state
-        return float(np.pi * np.sum(s.radii**2) / (s.box[0] * s.box[1]))
+        box = self.box
+        return float(np.pi * np.sum(self._state.radii**2) / (box[0] * box[1]))
 
     def set_model(self, model: HertzMindlin, *, reset_springs: bool = False) -> None:
         """Switch the contact model between steps (e.g. friction on at jamming); optionally zero all springs."""
@@ -436,14 +504,16 @@ class Simulation:
     def copy_engine_state(self) -> engine.EngineState:
         """A deep copy of the engine state (to restore later with ``write_engine_state``)."""
         s = self._state
-        return s._replace(**{name: getattr(s, name).copy() for name in s._fields if name != "pairs"},
-                          pairs=engine.PairList(*(a.copy() for a in s.pairs)))
+        return s._replace(**{name: getattr(s, name).copy() for name in s._fields if name not in ("pairs", "walls")},
+                          pairs=engine.PairList(*(a.copy() for a in s.pairs)),
+                          walls=engine.Walls(*(a.copy() for a in s.walls)))
 
     def write_engine_state(self, state: engine.EngineState, *, steps: int = 0, rebuilds: int = 0,
                            sparse_steps: int = 0) -> None:
         """Replace the engine state by ``state`` (same particles, engine order; what a backend computed or a
         copy taken earlier) and count ``steps``, ``rebuilds`` and ``sparse_steps`` done to reach it."""
-        if not isinstance(state, engine.EngineState) or not isinstance(state.pairs, engine.PairList):
+        if not isinstance(state, engine.EngineState) or not isinstance(state.pairs, engine.PairList) or \
+                not isinstance(state.walls, engine.Walls):
             raise fail("state", type(state).__name__, "expected a jamstress.engine.EngineState")
         for name in ("pos", "vel", "omega", "force", "torque", "radii", "mass", "kick_v", "kick_w", "pos_build",
                      "box", "box_build"):
@@ -487,11 +557,16 @@ class Simulation:
                          "col_pair": "col_pair", "spring": "spring", "pair_force": "pair_force",
                          "pair_torque": "pair_torque", "touch": "touch"}
 
+    # a walled frame's too: the walls' planes and each disk's spring and force with them
+    WALL_ARRAYS = {"wall_planes": "planes", "wall_spring": "spring", "wall_force": "force"}
+
     def checkpoint_arrays(self) -> dict:
         """Every engine array by its checkpoint name, plus ``order`` (engine index -> index in the packing)."""
         s = self._state
         arrays = {name: getattr(s.pairs if field in engine.PairList._fields else s, field)
                   for name, field in self.CHECKPOINT_ARRAYS.items()}
+        if self.walled:
+            arrays.update({name: getattr(s.walls, field) for name, field in self.WALL_ARRAYS.items()})
         arrays["order"] = self._order
         return arrays
 
@@ -520,9 +595,19 @@ class Simulation:
                 raise fail(f"engine/{name}", f"shape {value.shape}", f"expected {current.shape}")
             fields[field] = value
         pairs = engine.PairList(*(fields[f] for f in engine.PairList._fields))
+        walls = fresh.walls
+        if self.walled:
+            missing = [name for name in self.WALL_ARRAYS if name not in arrays]
+            if missing:
+                raise JamstressError(f"missing dataset /engine/{missing[0]}")
+            values = [np.ascontiguousarray(arrays[name], dtype=np.float64) for name in self.WALL_ARRAYS]
+            for name, value, current in zip(self.WALL_ARRAYS, values, fresh.walls):
+                if value.shape != current.shape:
+                    raise fail(f"engine/{name}", f"shape {value.shape}", f"expected {current.shape}")
+            walls = engine.Walls(*values)
         self._state = engine.EngineState(**{f: fields[f] for f in ("pos", "vel", "omega", "force", "torque", "box",
                                                                    "pos_build", "box_build")},
-                                         **per_particle, pairs=pairs)
+                                         **per_particle, pairs=pairs, walls=walls)
         self._inertia = self._inertia[perm]
         self._order = order
         self._rank[order] = np.arange(n)

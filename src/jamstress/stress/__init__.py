@@ -17,7 +17,7 @@ from ._fourier import (fourier_pressure, fourier_stress, fourier_stress_at, four
                        gauss_legendre_error_bound, node_count, nufft_plan_info, wavevectors)
 from ..geometry import minimum_image
 from ._circles import chord_fractions, circle_averages, disk_window
-from ._geometry import ContactGeometry, box_stress, contact_geometry, net_forces, net_torques, pressure
+from ._geometry import ContactGeometry, box_stress, contact_geometry, net_forces, net_torques, pressure, wall_stress
 from ._spectra import CrossSpectrum, Spectrum, cross_spectrum, density_fields, pressure_spectrum, torque_spectrum
 from ._variance import Variance, combine_samples, pressure_variance, torque_variance
 from ._walled import (DEFAULT_MARGIN_DIAMETERS, Region, analysis_region, split_segments, window_1d,
@@ -28,6 +28,7 @@ __all__ = [
     "BalanceCheck", "ContactGeometry", "ForceBalance", "force_balance", "DEFAULT_MARGIN_DIAMETERS", "Region", "analysis_region",
     "split_segments", "window_1d", "windowed_fields", "CrossSpectrum", "DecompositionCheck", "Exponent", "FitResult",
     "Isotropy", "Spectrum", "Variance", "combine_samples", "balance_residual", "box_stress", "chord_fractions",
+    "wall_stress",
     "circle_averages", "contact_geometry", "cross_spectrum", "decomposition", "decomposition_residual",
     "density_fields", "disk_window", "fit_eta", "fit_exponent", "fit_growth", "fit_nu", "fit_sector_exponents",
     "jackknife", "SectorSpectrum", "combine_sector_samples", "sector_index", "sector_spectrum", "fourier_pressure",

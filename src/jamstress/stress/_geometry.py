@@ -148,6 +148,17 @@ def box_stress(packing) -> np.ndarray:
     return -np.einsum("ma,mb->ab", g.force, g.r) / g.area
 
 
+def wall_stress(packing) -> np.ndarray:
+    """The walls' part of a walled frame's mean stress, (2, 2): −(1/A) Σ_w F_w^α (x_i − p_w)^β over its wall
+    contacts (force F_w on disk i at the wall point p_w), so that ``box_stress + wall_stress`` is the frame's
+    stress with every contact's branch from the disk centre to the contact point; zeros without wall contacts."""
+    w = packing.wall_contacts
+    if w is None or len(w) == 0:
+        return np.zeros((2, 2))
+    arm = np.asarray(packing.positions)[w.i] - w.point
+    return -np.einsum("ma,mb->ab", w.force, arm) / float(np.prod(packing.box))
+
+
 def pressure(packing) -> float:
     """P = −½ tr σ̄ = (1/2A) Σ_c F_c·r_c, > 0 in compression (LAMMPS ``compute pressure NULL virial`` in 2D)."""
     g = _geometry(packing)
