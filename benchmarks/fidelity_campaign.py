@@ -51,12 +51,16 @@ MODELS = {
     "mu1-visco-gt0": {"mu": 1.0, "gamma_n": 5e4, "tangential_damping": False},
     "mu1-visco-kn2e4": {"mu": 1.0, "gamma_n": 5e4, "kn": 2e4},
 }
-# protocol variants (a suffix of the cell name): "vd10" damps every velocity at γ = 10 until jamming, a cold
-# dilute phase (with it, contacts survive below jamming: issue 30), then the paper's NVE; a departure from the seed
-VARIANTS = {"": {}, "-vd10": {"viscous_damping": 10.0, "viscous_damping_until_jamming": True}}
+# protocol variants (a suffix of the cell name), each a departure from the seed's NVE until jamming, then the paper's
+# NVE: "vd10" damps every velocity at γ = 10 (a cold dilute phase: with it, contacts survive below jamming, issue 30;
+# about 20× the MD steps per gas cycle); "quench" sets every velocity and spin to zero after each relaxation, so
+# that each cycle starts at rest as a minimiser's does (no extra MD steps)
+VARIANTS = {"": {}, "-vd10": {"viscous_damping": 10.0, "viscous_damping_until_jamming": True},
+            "-quench": {"quench_until_jamming": True}}
 CELLS = {f"n{n}-{rung}-{name}{suffix}": {"n": n, "rung": rung, "model": model, "compress": variant}
          for n in (200, 400) for rung in ("paper",) for name, model in MODELS.items()
-         for suffix, variant in VARIANTS.items() if not suffix or name.startswith("mu1-")}
+         for suffix, variant in VARIANTS.items()
+         if suffix != "-vd10" or name.startswith("mu1-")}
 
 
 def specs(cell: str, samples: int, protocols=scaling.PROTOCOL_NAMES) -> list:

@@ -1,13 +1,16 @@
 """A sheared frame through the experiment's commands (issue 34 item 4): image, solve, analyze, by direction.
 
 Cuts a walled frame out of a sheared periodic packing (``stress.synthetic.walled_crop``: the disks whose centres
-lie in the frame and the contacts between them; then only the disks wholly inside it), renders its dark-field image with a 1 px PSF and 2 % noise at
+lie in the frame and the contacts between them; then only the disks wholly inside it), or takes a frame sheared
+inside its walls as it is (``benchmarks/shear_walled.py``: its wall contacts are solved too), renders its
+dark-field image with a 1 px PSF and 2 % noise at
 100 px per small diameter (``jamstress photoelastic render``), solves the image for the contact forces from the
 known geometry (``jamstress photoelastic solve --packing``), and runs ``jamstress analyze`` on the solved frame and
 on the true one. Prints, and appends to ``docs/shear_photoelastic.json``, one row: the force errors of the solve
 and each sector's S_P(k, θ) and S_τ(k, θ), solved against true, in the lowest k-bins.
 
     python benchmarks/shear_photoelastic.py runs/shear/n1600/frictional/sample_000.sheared.h5 [--frame 0.6]
+    python benchmarks/shear_photoelastic.py runs/shear_walled/n500-frictional-s1.sheared.h5   # sheared in walls
 """
 
 import argparse
@@ -54,14 +57,19 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     a = ap.parse_args(argv)
     sheared = js.Packing.load(a.sheared)
-    frame = st.synthetic.walled_crop(sheared, size=tuple(a.frame * np.asarray(sheared.box)), whole_disks=True)
+    if sheared.periodic:
+        frame = st.synthetic.walled_crop(sheared, size=tuple(a.frame * np.asarray(sheared.box)), whole_disks=True)
+    else:  # sheared inside its walls: the whole frame, wall contacts included
+        frame, a.frame = sheared, 1.0
     frame = frame.replace(metadata={**frame.metadata, "from": str(a.sheared)})
+    w = frame.wall_contacts
     ppu = round(frame.box[0] * 100.0 / (2 * frame.radii.min())) / frame.box[0]
     f_sigma = float(centre_delta_sigma(frame).max() / a.fringes)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         truth, geometry = frame.save(d / "true.h5"), d / "geometry.h5"
-        frame.replace(contacts=js.Contacts(i=frame.contacts.i, j=frame.contacts.j)).save(geometry)
+        frame.replace(contacts=js.Contacts(i=frame.contacts.i, j=frame.contacts.j),
+                      wall_contacts=js.WallContacts(i=w.i, point=w.point, force=np.zeros_like(w.force))).save(geometry)
         wall = {"render": cli("photoelastic", "render", truth, "-o", d / "frame.png", "--ppu", ppu, "--f-sigma",
                               f_sigma, "--psf", 1.0, "--noise", 0.02, "--seed", 1),
                 "solve": cli("photoelastic", "solve", d / "frame.png", "--packing", geometry, "--ppu", ppu,
@@ -73,7 +81,9 @@ def main(argv=None) -> int:
     f, g = frame.contacts.force, solved.contacts.force
     mag, err = np.hypot(*f.T), np.hypot(*(g - f).T)
     big = mag > mag.mean()
+    wall_err = np.hypot(*(solved.wall_contacts.force - w.force).T) / np.hypot(*w.force.T) if len(w) else np.zeros(0)
     row = {"sheared": str(a.sheared), "frame": a.frame, "n_disks": frame.n, "contacts": len(f), "ppu": ppu,
+           "wall_contacts": len(w), "median_rel_err_walls": float(np.median(wall_err)) if len(w) else None,
            "f_sigma": f_sigma, "fringes": a.fringes, "wall_s": wall,
            "median_rel_err_above_mean": float(np.median(err[big] / mag[big])),
            "ok_fraction": float(np.mean(err <= 0.05 * (mag + 0.4 * mag.mean()))),
@@ -81,7 +91,8 @@ def main(argv=None) -> int:
     RECORDS.parent.mkdir(parents=True, exist_ok=True)
     with open(RECORDS, "a") as out:
         out.write(json.dumps(row) + "\n")
-    print(f"{frame.n} disks, {len(f)} contacts: median |ΔF|/|F| (|F| > mean) {row['median_rel_err_above_mean']:.4f}, "
+    print(f"{frame.n} disks, {len(f)} contacts, {len(w)} wall contacts "
+          f"(median |ΔF|/|F| {row['median_rel_err_walls']}): median |ΔF|/|F| (|F| > mean) {row['median_rel_err_above_mean']:.4f}, "
           f"{100 * row['ok_fraction']:.1f} % within 0.05(|F| + 0.4<|F|>); wall {wall}")
     for q in ("pressure", "torque"):
         for b in range(3):

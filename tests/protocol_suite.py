@@ -88,10 +88,24 @@ def capped_relaxations(backend: str) -> dict:
     return out
 
 
+def quenched_gas(backend: str) -> dict:
+    """A hot frictional gas (``jammed_start`` expanded 1.1×, random velocities and spins) compressed with
+    ``quench_until_jamming``: every cycle before jamming starts at rest."""
+    base = jammed_start(5)
+    rng = np.random.default_rng(5)
+    start = js.Packing(box=tuple(1.1 * b for b in base.box), positions=1.1 * base.positions, radii=base.radii,
+                       velocities=0.05 * rng.normal(size=(16, 2)), omegas=0.05 * rng.normal(size=16))
+    settings = dict(FAST, protocol="frictional", target_pressure=1.0, max_relax_steps=400, quench_until_jamming=True)
+    return {**_result_arrays(js.compress(start, MODEL, backend=backend, **settings)),
+            "start_kinetic_energy": np.array(0.5 * np.sum(start.masses * np.sum(start.velocities**2, axis=1))
+                                             + 0.5 * np.sum(start.inertia * start.omegas**2))}
+
+
 # name: (scenario, capabilities it needs)
 SCENARIOS = {"first_cycle_overshoot": (first_cycle_overshoot, frozenset()),
              "stop_and_resume": (stop_and_resume, frozenset({"checkpoints", "bitwise_resume"})),
-             "capped_relaxations": (capped_relaxations, frozenset({"capped_final_relax", "unrelaxed_jamming"}))}
+             "capped_relaxations": (capped_relaxations, frozenset({"capped_final_relax", "unrelaxed_jamming"})),
+             "quenched_gas": (quenched_gas, frozenset({"quench"}))}
 
 
 def scenarios_for(backend: str) -> dict:

@@ -184,8 +184,8 @@ def test_walled_frame_packing_round_trip(tmp_path):
     assert r.periodic is False and np.array_equal(r.wall_contacts.force, walls.force)
     with pytest.raises(js.JamstressError, match=r"positions\[1\] = \(11.0, 5.0\): outside the frame"):
         js.Packing(box=(10, 10), positions=[[0.4, 1], [11, 5]], radii=[0.4, 0.4], periodic=False)
-    with pytest.raises(js.JamstressError, match="packing.periodic = False"):
-        js.Simulation(p, js.HertzMindlin(), dt=1e-4)
+    sim = js.Simulation(p, js.HertzMindlin(), dt=1e-4)  # a walled frame runs inside its walls (tests/test_walls.py)
+    assert sim.walled and np.array_equal(sim.box, p.box) and not sim.packing.periodic
 
 
 def test_spatial_sort_is_a_relabelling(tmp_path):

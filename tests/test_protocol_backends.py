@@ -110,6 +110,18 @@ def test_capped_cycles_relax_the_final_state_and_jam_as_configured(backend, simu
             assert not np.any((pressure[:first] > 1e-4) & converged[:first])
 
 
+def test_a_quenched_gas_starts_every_cycle_before_jamming_at_rest(backend, simulated):
+    """quench_until_jamming zeroes v and ω after each relaxation: the first cycle still carries the start's heat
+    (the gas meets no contact, so NVE would keep it all), the next cycles that meet no contact end at rest, and
+    the dilute phase stays orders of magnitude colder than the start; after jamming the cycles run NVE."""
+    r = _results("quenched_gas", backend, simulated)
+    ke, jammed = r["log_kinetic_energy"], r["log_jammed"].astype(bool)
+    start = float(r["start_kinetic_energy"])
+    assert start > 0 and ke[0] == pytest.approx(start, rel=1e-12)
+    assert np.count_nonzero(ke[1:][~jammed[1:]] == 0.0) >= 5
+    assert np.median(ke[~jammed]) < 1e-3 * start and jammed.any()
+
+
 @pytest.mark.parametrize("name", sorted(suite.SCENARIOS))
 def test_every_backend_gives_the_numba_results(backend, name, simulated):
     if backend == "numba":

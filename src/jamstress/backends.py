@@ -28,6 +28,7 @@ whatever needs one it lacks:
 - ``bitwise_resume``: a resumed compression is bit for bit the uninterrupted one (the ensembles' workers
   need it: a sample's result must not depend on where it was interrupted);
 - ``viscous_damping``: the background velocity damping (``viscous_damping`` > 0);
+- ``quench``: every velocity and spin zeroed after each relaxation until jamming (``quench_until_jamming``);
 - ``capped_final_relax``: ``final_relax_steps`` (a longer cap for the final state and settling);
 - ``unrelaxed_jamming``: ``jamming_requires_relaxed=False`` (capped states count as jammed);
 - ``device_protocol``: the protocol runs on the device (``module.compress_batch``);
@@ -46,8 +47,8 @@ from dataclasses import dataclass
 from .errors import fail
 from .model import LEVER_ARMS
 
-CAPABILITIES = ("checkpoints", "bitwise_resume", "viscous_damping", "capped_final_relax", "unrelaxed_jamming",
-                "device_protocol", "batching", "mpi_ranks")
+CAPABILITIES = ("checkpoints", "bitwise_resume", "viscous_damping", "quench", "capped_final_relax",
+                "unrelaxed_jamming", "device_protocol", "batching", "mpi_ranks")
 
 
 @dataclass(frozen=True)
@@ -114,14 +115,14 @@ def load(name: str):
     return None if backend.module is None else importlib.import_module(backend.module)
 
 
-register(Backend("numba", None, frozenset({"checkpoints", "bitwise_resume", "viscous_damping", "capped_final_relax",
-                                           "unrelaxed_jamming"}),
+register(Backend("numba", None, frozenset({"checkpoints", "bitwise_resume", "viscous_damping", "quench",
+                                           "capped_final_relax", "unrelaxed_jamming"}),
                  summary="CPU kernels (numba), threaded or serial, bitwise reproducible"))
 register(Backend("cuda", "jamstress.cuda.batch", frozenset({"capped_final_relax", "unrelaxed_jamming",
                                                           "device_protocol", "batching"}),
                  summary="GPU engine (numba-cuda, FP64): B systems per launch, protocol decisions on the device"))
 register(Backend("lammps", "jamstress.lammps_backend",
-                 frozenset({"checkpoints", "capped_final_relax", "unrelaxed_jamming", "mpi_ranks"}),
+                 frozenset({"checkpoints", "quench", "capped_final_relax", "unrelaxed_jamming", "mpi_ranks"}),
                  lever_arms=("lammps",),
                  summary="LAMMPS does the MD on K MPI ranks (pip wheels lammps + mpich) under the one Compressor; its "
                  "restart-file checkpoints do not resume bitwise"))

@@ -131,6 +131,7 @@ def compress(
     damping: Optional[str] = DAMPING_OPTION,
     restitution: Optional[float] = RESTITUTION_OPTION,
     viscous_damping: Optional[float] = typer.Option(None, help="velocity damping rate γ, v × e^(−γ dt) per step [0: pure NVE, paper]"),
+    quench_until_jamming: Optional[bool] = typer.Option(None, "--quench-until-jamming", help="zero every v and ω after each relaxation until jamming [off: NVE, paper]"),
     config: Optional[Path] = typer.Option(None, help="TOML run file (tables packing, model, compress)"),
     checkpoint: Optional[Path] = typer.Option(None, help="checkpoint file [<out>.ckpt.h5]"),
     checkpoint_every: Optional[float] = typer.Option(None, help="seconds between checkpoints [300]"),
@@ -152,7 +153,8 @@ def compress(
                                                  restitution=restitution).items() if v is not None},
                  "compress": {k: v for k, v in dict(protocol=protocol, target_pressure=target_pressure,
                                                     strain_step=strain_step, force_tol=force_tol,
-                                                    viscous_damping=viscous_damping).items() if v is not None}}
+                                                    viscous_damping=viscous_damping,
+                                                    quench_until_jamming=quench_until_jamming).items() if v is not None}}
     if checkpoint_every is not None:
         overrides["checkpoint_interval"] = checkpoint_every
     if config is not None:

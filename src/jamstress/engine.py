@@ -45,13 +45,14 @@ class Walls(NamedTuple):
     a disk meets the nearer wall of each axis, one tangential history per disk and axis. ``planes`` of
     shape (0,): no walls (every kernel then runs as it always did: ``no_walls``)."""
     planes: np.ndarray  # (4,) x_lo, x_hi, y_lo, y_hi
+    frame: np.ndarray   # (2,) the frame's lengths, x_hi − x_lo and y_hi − y_lo as given (the planes round them)
     spring: np.ndarray  # (N, 2, 2) tangential history of each disk with its x wall and with its y wall
     force: np.ndarray   # (N, 2, 2) force of the x wall and of the y wall on each disk at the last evaluation
 
 
 def no_walls() -> Walls:
     """The Walls of a periodic system: none."""
-    return Walls(np.zeros(0), np.zeros((0, 2, 2)), np.zeros((0, 2, 2)))
+    return Walls(np.zeros(0), np.zeros(0), np.zeros((0, 2, 2)), np.zeros((0, 2, 2)))
 
 
 class EngineState(NamedTuple):

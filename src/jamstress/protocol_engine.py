@@ -18,6 +18,8 @@ backend that steps a ``Simulation``, such as "cuda" driven from the host) and
 - ``add_to_velocities(dv)``: dv (n, 2) in the packing's order (the agitation kicks);
 - ``switch_friction_on(model)``: the target model, every tangential spring zero;
 - ``set_viscous_damping(rate)``: where the backend has the capability "viscous_damping";
+- ``quench()``: every velocity and spin set to zero (LAMMPS ``velocity all set 0 0 0`` and ``set group all omega
+  0 0 0``), where the backend has the capability "quench";
 - ``agree(due, stop) -> (due, stop)``: the checkpoint-due and stop flags every process acts on (one
   process: as given; K MPI ranks: rank 0's clock, a signal on any rank);
 - ``mark()`` / ``restore_mark()``: the state at a cycle's end, in memory (``interruptible`` engines, whose
@@ -103,6 +105,10 @@ class SimulationEngine:
 
     def add_to_velocities(self, dv: np.ndarray) -> None:
         self.sim.velocities = self.sim.velocities + dv
+
+    def quench(self) -> None:
+        self.sim.velocities = np.zeros((self.n, 2))
+        self.sim.omegas = np.zeros(self.n)
 
     def switch_friction_on(self, model: HertzMindlin) -> None:
         self.sim.set_model(model, reset_springs=True)

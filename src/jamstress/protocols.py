@@ -12,7 +12,8 @@ the relaxed overshoot is kept, so the final P is never below the tolerance band 
 ``on_target`` says which). Summary ``relaxed`` says whether the final state met ``force_tol``;
 it does not when its relaxation hit ``final_relax_steps`` or dt is too large for the damping, and
 ``run`` then warns. ``viscous_damping`` > 0 adds velocity damping (a parameter; the paper's protocol
-is pure NVE).
+is pure NVE); ``quench_until_jamming`` sets every velocity and spin to zero after each relaxation before
+jamming (a departure too: a dilute phase that cannot heat).
 
 Protocols:
 - "frictional": μ throughout.
@@ -78,6 +79,10 @@ class CompressSettings(BaseModel):
     viscous_damping_until_jamming: bool = Field(False, description="switch viscous_damping off at jamming: a cold "
                                                 "dilute phase, then the paper's NVE (a departure from the seed's "
                                                 "protocol, which is NVE throughout)")
+    quench_until_jamming: bool = Field(False, description="set every velocity and spin to zero after each cycle's "
+                                       "relaxation until jamming (LAMMPS velocity all set 0 0 0 and set group all "
+                                       "omega 0 0 0): each cycle starts at rest, as a minimiser's does, so the dilute "
+                                       "phase cannot heat; then the paper's NVE (a departure from the seed's protocol)")
 
     @model_validator(mode="after")
     def _damping_to_switch_off(self):
@@ -92,6 +97,8 @@ def check_settings_on(backend: str, settings: CompressSettings, field: str = "")
     prefix = f"{field}." if field else ""
     if settings.viscous_damping != 0.0:
         b.require("viscous_damping", f"{prefix}viscous_damping", settings.viscous_damping)
+    if settings.quench_until_jamming:
+        b.require("quench", f"{prefix}quench_until_jamming", settings.quench_until_jamming)
     if settings.final_relax_steps is not None:
         b.require("capped_final_relax", f"{prefix}final_relax_steps", settings.final_relax_steps)
     if not settings.jamming_requires_relaxed:
@@ -240,6 +247,8 @@ class Compressor(protocol_run.CycleProtocol):
         self.cycle += 1
         row = self._record(1 + steps, converged)
         self._check_jamming(row)
+        if s.quench_until_jamming and not self.jammed:
+            self.engine.quench()  # after the row: the log keeps the relaxed state's kinetic energy
         return row
 
     @property

@@ -145,7 +145,8 @@ class Simulation:
         if not self._margin:
             return engine.no_walls()
         m = self._margin
-        return engine.Walls(np.array([m, m + frame[0], m, m + frame[1]]), np.zeros((n, 2, 2)), np.zeros((n, 2, 2)))
+        return engine.Walls(np.array([m, m + frame[0], m, m + frame[1]]), frame.copy(), np.zeros((n, 2, 2)),
+                            np.zeros((n, 2, 2)))
 
     @property
     def walled(self) -> bool:
@@ -244,7 +245,7 @@ class Simulation:
     def _permuted_walls(self, perm: np.ndarray) -> engine.Walls:
         """The walls' per-disk state after engine index perm[k] became k."""
         w = self._state.walls
-        return w if not self.walled else engine.Walls(w.planes, w.spring[perm], w.force[perm])
+        return w if not self.walled else engine.Walls(w.planes, w.frame, w.spring[perm], w.force[perm])
 
     def _run(self, n_steps: int, force_tol: float) -> int:
         offload = backends.load(self.backend)  # None: the CPU engine below; else imported on first use
@@ -301,7 +302,7 @@ class Simulation:
         s = self._state
         m = self._margin
         factors = np.array([factor_x, fy])
-        frame = (s.walls.planes[1::2] - m) * factors if self.walled else s.box * factors
+        frame = s.walls.frame * factors if self.walled else s.box * factors
         new_box = frame + 2.0 * m
         if np.any(new_box < 2.0 * (2.0 * self.r_max + self.skin)):
             raise fail("box", tuple(new_box), "too small for the neighbor list (two interaction ranges)")
@@ -313,6 +314,7 @@ class Simulation:
         s.pos[:, 0] = m + factor_x * (s.pos[:, 0] - m)
         s.pos[:, 1] = m + fy * (s.pos[:, 1] - m)
         s.box[:] = new_box
+        s.walls.frame[:] = frame
         s.walls.planes[1::2] = m + frame
         s.pos_build[:, :] = np.inf  # the next step rebuilds the pair list (the same bits); until then the views
         # keep the last evaluation's contacts, as a periodic deform does
@@ -370,7 +372,7 @@ class Simulation:
     @property
     def box(self) -> np.ndarray:
         """(2,) box lengths (a walled frame: the distances between its walls; a read-only copy)."""
-        box = self._state.walls.planes[1::2] - self._margin if self.walled else self._state.box.copy()
+        box = (self._state.walls.frame if self.walled else self._state.box).copy()
         box.flags.writeable = False
         return box
 
@@ -406,13 +408,12 @@ class Simulation:
             return WallContacts.empty()
         w = self._state.walls
         pos = self.positions
-        planes = w.planes - self._margin
         force = np.empty_like(w.force)
         force[self._order] = w.force
         i, point, f = [], [], []
         for axis in (0, 1):
             touching = np.nonzero(np.any(force[:, axis] != 0.0, axis=1))[0]
-            lo, hi = planes[2 * axis], planes[2 * axis + 1]
+            lo, hi = 0.0, w.frame[axis]  # the nearer wall, as the engine chose it
             foot = pos[touching].copy()
             foot[:, axis] = np.where(pos[touching, axis] - lo < hi - pos[touching, axis], lo, hi)
             i.append(touching)
@@ -558,7 +559,7 @@ class Simulation:
                          "pair_torque": "pair_torque", "touch": "touch"}
 
     # a walled frame's too: the walls' planes and each disk's spring and force with them
-    WALL_ARRAYS = {"wall_planes": "planes", "wall_spring": "spring", "wall_force": "force"}
+    WALL_ARRAYS = {"wall_planes": "planes", "wall_frame": "frame", "wall_spring": "spring", "wall_force": "force"}
 
     def checkpoint_arrays(self) -> dict:
         """Every engine array by its checkpoint name, plus ``order`` (engine index -> index in the packing)."""

@@ -244,6 +244,10 @@ class LammpsEngine:
         flat = np.ascontiguousarray(v.ravel())
         self.lmp.scatter_atoms("v", 1, 3, flat.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
 
+    def quench(self) -> None:
+        """Every velocity and spin zero (LAMMPS ``velocity all set 0 0 0`` and ``set group all omega 0 0 0``)."""
+        self.lmp.commands_list(["velocity all set 0.0 0.0 0.0", "set group all omega 0.0 0.0 0.0"])
+
     def switch_friction_on(self, model: HertzMindlin) -> None:
         """μ restored with every spring zero: a new pair style has a new, empty history."""
         self.model = model
