@@ -182,6 +182,7 @@ def phi_j_figure(data: dict, n: int, families: dict) -> Path:
     mus = sorted(SILBERT_PHI_J)
     ax.plot(mus[:-1], [SILBERT_PHI_J[m] for m in mus[:-1]], "ks--", label="Silbert 2010, Table I (2D)")
     for c, (fam, name) in enumerate(families.items()):
+        labelled = False
         for mu in (0.0, 0.1, 0.5, 1.0):
             rec = data["cells"].get(f"n{n}-paper-mu{mu:g}-{fam}/frictional", {}).get("samples", {}).values()
             phi = [r["jamming_packing_fraction"] for r in rec if r["jamming_packing_fraction"] is not None]
@@ -189,8 +190,8 @@ def phi_j_figure(data: dict, n: int, families: dict) -> Path:
                 continue
             ax.plot([mu] * len(phi), phi, "o", color=f"C{c}", mfc="none", ms=4)
             err = np.std(phi, ddof=1) / np.sqrt(len(phi)) if len(phi) > 1 else 0.0
-            ax.errorbar(mu, np.mean(phi), err, fmt="o", color=f"C{c}", ms=6,
-                        label=name if mu == 0.1 else None)
+            ax.errorbar(mu, np.mean(phi), err, fmt="o", color=f"C{c}", ms=6, label=None if labelled else name)
+            labelled = True
     ax.set(xlabel="μ", ylabel="φ_J", title=f"paper rung, N = {n}, frictional")
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -200,11 +201,30 @@ def phi_j_figure(data: dict, n: int, families: dict) -> Path:
     return path
 
 
+def _friction_effect(data: dict, n: int, families: dict) -> list:
+    """Lines of a table: Δφ_J = φ_J(μ = 1) − φ_J(μ = 0) of each family recorded at both, beside Silbert's."""
+    rows = []
+    for fam, name in families.items():
+        phi = {mu: [r["jamming_packing_fraction"] for r in
+                    data["cells"].get(f"n{n}-paper-mu{mu:g}-{fam}/frictional", {}).get("samples", {}).values()]
+               for mu in (0.0, 1.0)}
+        if phi[0.0] and phi[1.0]:
+            rows.append(f"| {name} | {np.mean(phi[0.0]):.4f} | {np.mean(phi[1.0]):.4f} | "
+                        f"{np.mean(phi[1.0]) - np.mean(phi[0.0]):+.4f} | {len(phi[0.0])} + {len(phi[1.0])} |")
+    if not rows:
+        return []
+    return ["How much the friction is felt: Δφ_J from μ = 0 to μ = 1 (the means; samples at μ 0 + μ 1).", "",
+            "| model | φ_J, μ = 0 | φ_J, μ = 1 | Δφ_J | samples |", "|---|---|---|---|---|",
+            f"| Silbert 2010 | {SILBERT_PHI_J[0.0]:.3f} | {SILBERT_PHI_J[1.0]:.3f} | "
+            f"{SILBERT_PHI_J[1.0] - SILBERT_PHI_J[0.0]:+.3f} | |", *rows, ""]
+
+
 def report() -> Path:
     """docs/fidelity.md: φ_J(μ) on the paper's rung for both damping families beside Silbert's values, and the
     cost of a sample, from docs/fidelity.json alone."""
     data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"cells": {}}
-    families = {"visco": "viscoelastic, γ_n 5e4", "e0.3": "coeff_restitution, e 0.3"}
+    families = {"visco": "viscoelastic, γ_n 5e4", "e0.3": "coeff_restitution, e 0.3",
+                "visco-quench": "viscoelastic, quenched until jamming"}
     lines = ["# The fidelity campaign: φ_J(μ) on the paper's rung", "",
              "Frictional protocol, the paper's rung (strain step 2e-5, every |F|, |τ| < 1e-7, P = 72), dt 1e-4, "
              "k_n 2e5, the scaling preset's dilute start (φ 0.5, master seed 1). φ_J: the first relaxed state with P > 1e-4. "
@@ -233,8 +253,8 @@ def report() -> Path:
         lines += [f"## N = {n}", "", "| " + " | ".join(head) + " |",
                   "|" + "---|" * (3 + 2 * len(names))]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
-        lines += ["", f"![φ_J(μ), N = {n}]({phi_j_figure(data, n, families).relative_to('docs')})"]
-        lines.append("")
+        lines += ["", f"![φ_J(μ), N = {n}]({phi_j_figure(data, n, families).relative_to('docs')})", ""]
+        lines += _friction_effect(data, n, families)
     if not any(line.startswith("## N = ") for line in lines):
         lines.append("No sample recorded yet.")
     entries = sorted(data["cells"].values(), key=lambda e: (e["n"], e["cell"], e["protocol"]))
@@ -256,8 +276,8 @@ def report() -> Path:
                   "|" + "---|" * 9]
         for e in entries:
             rec = list(e["samples"].values())
-            change = {k: v for k, v in e["compress"].items() if k in ("viscous_damping", "viscous_damping_until_jamming")
-                      and v}
+            change = {k: v for k, v in e["compress"].items() if k in ("viscous_damping", "viscous_damping_until_jamming",
+                                                                      "quench_until_jamming") and v}
             lines.append(f"| {e['cell']} | {e['protocol']} | {json.dumps(e['model'])} | {json.dumps(change) if change else '—'} "
                          f"| {_mean_err([r['jamming_packing_fraction'] for r in rec])} "
                          f"| {_mean_err([r['packing_fraction'] for r in rec])} | {_mean_err([r['z'] for r in rec])} "

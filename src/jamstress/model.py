@@ -169,8 +169,8 @@ class HertzMindlin:
         if self.damping != "viscoelastic":
             raise fail("damping", self.damping, "fix wall/gran hertz/history has the viscoelastic damping only")
         args = self.lammps_pair_commands()[0].split(maxsplit=2)[2]
-        return [f"fix wall_{axis} all wall/gran hertz/history {args} {axis}plane {float(planes[2 * k])!r} {float(planes[2 * k + 1])!r}"
-                for k, axis in enumerate("xy")]
+        return [f"fix wall_{axis} all wall/gran hertz/history {args} {axis}plane {float(planes[2 * k])!r} "
+                f"{float(planes[2 * k + 1])!r}" for k, axis in enumerate("xy")]
 
     def to_dict(self) -> dict:
         """The fields; the restitution family's three only where they are used (older files lack them)."""

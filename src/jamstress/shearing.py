@@ -15,6 +15,10 @@ stretched axis carries less compression, as pure shear with ε > 0 makes it) and
 ``energy_drop`` of a cycle is the elastic energy just after its affine step minus that after its
 relaxation, the energy the relaxation released (a plastic event where it is large); with ``hold_pressure``, summed
 over the cycle's relaxations (each after its own affine rescale).
+
+A walled frame (``Packing(periodic=False)``) shears by its walls, at constant area: the walls and the positions
+deform with the frame about its corner (``Simulation.deform``); σ̄ adds the walls' part (``stress.wall_stress``)
+and the elastic energy the walls' overlaps (docs/shear.md, "Walled frames").
 """
 
 from __future__ import annotations
