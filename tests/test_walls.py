@@ -146,3 +146,6 @@ def test_walled_frames_refuse_what_the_walls_do_not_have():
         js.Simulation(frame, js.HertzMindlin(damping="coeff_restitution", restitution=0.3), 1e-4)
     with pytest.raises(JamstressError, match="hold_pressure"):
         js.shear(frame, MODEL, hold_pressure=10.0)
+    for backend in ("lammps", "cuda"):  # refused before anything starts, without LAMMPS or a GPU here
+        with pytest.raises(JamstressError, match=f"^packing.periodic = False: needs walls, which the {backend}"):
+            js.compress(frame, MODEL, backend=backend)

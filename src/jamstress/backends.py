@@ -29,6 +29,7 @@ whatever needs one it lacks:
   need it: a sample's result must not depend on where it was interrupted);
 - ``viscous_damping``: the background velocity damping (``viscous_damping`` > 0);
 - ``quench``: every velocity and spin zeroed after each relaxation until jamming (``quench_until_jamming``);
+- ``walls``: walled frames (``Packing(periodic=False)``: flat walls as LAMMPS ``fix wall/gran``);
 - ``capped_final_relax``: ``final_relax_steps`` (a longer cap for the final state and settling);
 - ``unrelaxed_jamming``: ``jamming_requires_relaxed=False`` (capped states count as jammed);
 - ``device_protocol``: the protocol runs on the device (``module.compress_batch``);
@@ -47,7 +48,7 @@ from dataclasses import dataclass
 from .errors import fail
 from .model import LEVER_ARMS
 
-CAPABILITIES = ("checkpoints", "bitwise_resume", "viscous_damping", "quench", "capped_final_relax",
+CAPABILITIES = ("checkpoints", "bitwise_resume", "viscous_damping", "quench", "walls", "capped_final_relax",
                 "unrelaxed_jamming", "device_protocol", "batching", "mpi_ranks")
 
 
@@ -115,7 +116,7 @@ def load(name: str):
     return None if backend.module is None else importlib.import_module(backend.module)
 
 
-register(Backend("numba", None, frozenset({"checkpoints", "bitwise_resume", "viscous_damping", "quench",
+register(Backend("numba", None, frozenset({"checkpoints", "bitwise_resume", "viscous_damping", "quench", "walls",
                                            "capped_final_relax", "unrelaxed_jamming"}),
                  summary="CPU kernels (numba), threaded or serial, bitwise reproducible"))
 register(Backend("cuda", "jamstress.cuda.batch", frozenset({"capped_final_relax", "unrelaxed_jamming",

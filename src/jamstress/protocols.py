@@ -386,6 +386,8 @@ def _run_protocol(backend: str, ranks: int, start: tuple | None, resume: Path | 
         b.require("checkpoints", "checkpoint", str(checkpoint))
     if start is not None:
         check_settings_on(backend, start[2])
+        if not start[0].periodic:
+            b.require("walls", "packing.periodic", False)
     if ranks != 1:
         b.require("mpi_ranks", "ranks", ranks)
     if b.supports("device_protocol"):  # no checkpoints there: a start

@@ -64,8 +64,7 @@ class Simulation:
             raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
         self.backend = backends.get(backend).name
         if not packing.periodic:
-            if self.backend != "numba":
-                raise fail("backend", backend, "walled packings run on the numba engine only")
+            backends.get(backend).require("walls", "packing.periodic", False)
             if model.damping != "viscoelastic":
                 raise fail("model.damping", model.damping, "walls follow fix wall/gran hertz/history: "
                            "the viscoelastic damping only")
