@@ -61,7 +61,7 @@ def main(argv=None):
     var, t_new, c_new = timed(lambda: st.pressure_variance(p, R, tol=args.tol))
     dv = np.max(np.abs(var.V - v_ref) / v_ref)
     de = np.max(np.abs(var.stderr - err_ref) / err_ref)
-    print(f"                         wall s    CPU s")
+    print("                         wall s    CPU s")
     print(f"Fourier field alone      {t_field:7.2f}  {c_field:7.2f}")
     print(f"per-mode reference       {t_ref:7.2f}  {c_ref:7.2f}")
     print(f"pressure_variance        {t_new:7.2f}  {c_new:7.2f}   ratio {t_ref / t_new:.1f}x wall, {c_ref / c_new:.1f}x CPU")

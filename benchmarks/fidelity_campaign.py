@@ -206,7 +206,8 @@ def _friction_effect(data: dict, n: int, families: dict) -> list:
     rows = []
     for fam, name in families.items():
         phi = {mu: [r["jamming_packing_fraction"] for r in
-                    data["cells"].get(f"n{n}-paper-mu{mu:g}-{fam}/frictional", {}).get("samples", {}).values()]
+                    data["cells"].get(f"n{n}-paper-mu{mu:g}-{fam}/frictional", {}).get("samples", {}).values()
+                    if r["jamming_packing_fraction"] is not None]  # a sample that never jammed has none
                for mu in (0.0, 1.0)}
         if phi[0.0] and phi[1.0]:
             rows.append(f"| {name} | {np.mean(phi[0.0]):.4f} | {np.mean(phi[1.0]):.4f} | "

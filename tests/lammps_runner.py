@@ -55,6 +55,7 @@ import numpy as np
 
 __all__ = [
     "LammpsUnavailable",
+    "QUIET_ARGS",
     "lammps_available",
     "open_lammps",
     "write_data_file",

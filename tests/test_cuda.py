@@ -221,6 +221,13 @@ def test_backend_errors_are_one_line():
         js.Simulation(p, js.HertzMindlin(), dt=1e-4, backend="gpu")
     with pytest.raises(js.JamstressError, match="checkpoint"):
         js.compress(p, js.HertzMindlin(), backend="cuda", checkpoint="x.h5")
+    from jamstress.cuda.batch import DeviceBatch, compress_batch
+
+    walled = js.Packing.random(n=20, packing_fraction=0.3, seed=0, walled=True)
+    with pytest.raises(js.JamstressError, match=r"^packings\[0\].periodic = False: needs walls"):
+        compress_batch([walled], js.HertzMindlin(), [{}])
+    with pytest.raises(js.JamstressError, match=r"^simulations\[0\].walled = True: needs walls"):
+        DeviceBatch([js.Simulation(walled, js.HertzMindlin(), dt=1e-4)])
 
 
 @pytest.mark.gpu

@@ -7,7 +7,6 @@ numba-cuda, NVVM or NVRTC is missing (``pip install -e '.[cuda]'``), and the ses
 registers and spills that ``ptxas`` reports.
 """
 
-import inspect
 import json
 import os
 import subprocess

@@ -422,7 +422,7 @@ def test_dense_block_kernels_give_the_reference_kernels_bits_at_block_edges(n_pa
             assert a.tobytes() == b.tobytes()
     assert f2 == np.max(np.sum(force**2, axis=1)) and t1 == np.abs(torque).max()
 
-    _, _, spring3, pf3, pt3, touch3, _, _ = threaded = fresh()
+    _, _, spring3, pf3, pt3, touch3, _, _ = fresh()
     engine.pair_forces_blocked(s.pos, s.vel, s.omega, s.radii, s.mass, s.box, pair_row, partner, spring3, kn, kt, gn,
                                gt, mu, lever, family, dt, pf3, pt3, touch3)
     for a, b in zip((spring, pf, pt, touch), (spring3, pf3, pt3, touch3)):

@@ -160,4 +160,4 @@ def test_frictional_walls_match_lammps_until_a_wall_contact_slides():
                 slid_at = s
         elif s == slid_at + 1:
             assert errors["forces"] > 1e-6, errors  # LAMMPS' spring is short by √(δR_i) from here on
-    assert slid_at is not None
+    assert slid_at is not None and slid_at < 40  # the step after the slide was compared

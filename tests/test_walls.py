@@ -104,7 +104,7 @@ def _compressed_in_walls(n=64, seed=2):
     return js.compress(frame, MODEL, strain_step=2e-3, target_pressure=10.0)
 
 
-def test_compressing_inside_walls_balances_every_disk_against_pairs_and_walls():
+def test_compressing_inside_walls_balances_every_disk_against_pairs_and_walls(tmp_path):
     result = _compressed_in_walls()
     q = result.packing
     assert not q.periodic and len(q.wall_contacts) > 5
@@ -117,9 +117,18 @@ def test_compressing_inside_walls_balances_every_disk_against_pairs_and_walls():
     # the reported pressure is −½ tr of the frame's stress, pairs and walls
     sigma = box_stress(q) + wall_stress(q)
     assert math.isclose(-0.5 * np.trace(sigma), result.summary["pressure"], rel_tol=1e-9)
-    # and the frame goes back into a Simulation as it came out
+    # and the frame goes back into a Simulation as it came out, its wall springs included: the same forces
     again = js.Simulation(q, MODEL, 1e-4)
     assert np.array_equal(again.positions, q.positions) and len(again.wall_contacts) == len(q.wall_contacts)
+    assert np.any(q.wall_contacts.spring != 0.0)
+    assert np.allclose(again.wall_contacts.force, q.wall_contacts.force, rtol=0, atol=1e-8)  # as the pairs: 2e-10
+    assert np.abs(again.forces).max() < 1e-6
+    # so does a saved and loaded one; switching friction on afresh zeroes the wall springs with the pair springs
+    q.save(tmp_path / "frame.h5")
+    loaded = js.Simulation(js.Packing.load(tmp_path / "frame.h5"), MODEL, 1e-4)
+    assert np.array_equal(loaded.wall_contacts.spring, again.wall_contacts.spring)
+    loaded.set_model(MODEL, reset_springs=True)
+    assert not np.any(loaded.engine_state.walls.spring) and not np.any(loaded.engine_state.pairs.spring)
 
 
 def test_shearing_inside_walls_keeps_the_area_and_loads_the_compressed_axis(tmp_path):
@@ -140,12 +149,68 @@ def test_shearing_inside_walls_keeps_the_area_and_loads_the_compressed_axis(tmp_
     assert np.array_equal(resumed.log["pressure"], log["pressure"])
 
 
+def test_a_disk_in_a_corner_held_by_two_walls_is_no_rattler():
+    r = 0.5
+    cornered = js.Packing(box=(6.0, 6.0), positions=[[r - 0.005, r - 0.005]], radii=[r], periodic=False)
+    summary = js.Simulation(cornered, MODEL, 1e-4).contact_summary()
+    assert summary["wall_contacts"] == 2 and summary["contacts"] == 0
+    assert summary["rattler_fraction"] == 0.0 and summary["z_mechanical"] == 2.0
+    assert summary["pressure"] > 0
+
+
 def test_walled_frames_refuse_what_the_walls_do_not_have():
     frame = _gas_frame()
+    restitution = js.HertzMindlin(damping="coeff_restitution", restitution=0.3)
     with pytest.raises(JamstressError, match="model.damping"):
-        js.Simulation(frame, js.HertzMindlin(damping="coeff_restitution", restitution=0.3), 1e-4)
+        js.Simulation(frame, restitution, 1e-4)
+    with pytest.raises(JamstressError, match="model.damping"):
+        js.Simulation(frame, MODEL, 1e-4).set_model(restitution)
     with pytest.raises(JamstressError, match="hold_pressure"):
         js.shear(frame, MODEL, hold_pressure=10.0)
+    with pytest.raises(JamstressError, match="hold_pressure"):
+        js.Shearer(frame, MODEL, js.ShearSettings(hold_pressure=10.0))
+    with pytest.raises(JamstressError, match="^frame = "):
+        js.Simulation(frame, MODEL, 1e-4).deform(1.0, 2 * frame.radii.max() / frame.box[1])
+    far = frame.replace(wall_contacts=js.WallContacts(i=[0], point=[[0.0, frame.positions[0, 1]]], force=[[1.0, 0.0]],
+                                                      spring=[[0.0, 1e-3]]))
+    with pytest.raises(JamstressError, match=r"^wall_contacts.spring\[0\] = .*does not touch the wall"):
+        js.Simulation(far, MODEL, 1e-4)
     for backend in ("lammps", "cuda"):  # refused before anything starts, without LAMMPS or a GPU here
         with pytest.raises(JamstressError, match=f"^packing.periodic = False: needs walls, which the {backend}"):
             js.compress(frame, MODEL, backend=backend)
+
+
+def test_a_walled_random_start_is_the_periodic_one_padded_by_the_largest_radius():
+    periodic = js.Packing.random(n=60, packing_fraction=0.4, seed=3)
+    walled = js.Packing.random(n=60, packing_fraction=0.4, seed=3, walled=True)
+    pad = periodic.radii.max()
+    assert not walled.periodic and np.array_equal(walled.radii, periodic.radii)
+    assert np.array_equal(walled.positions, periodic.positions + pad)
+    assert walled.box == (periodic.box[0] + 2 * pad, periodic.box[1] + 2 * pad)
+    gap = np.minimum(walled.positions, np.asarray(walled.box) - walled.positions) - walled.radii[:, None]
+    assert gap.min() > 0  # no disk touches a wall
+
+
+def test_the_command_line_compresses_inside_walls_and_shears_by_them(tmp_path):
+    from typer.testing import CliRunner
+
+    from jamstress.cli import app
+
+    runner = CliRunner()
+    packed, sheared = tmp_path / "frame.h5", tmp_path / "sheared.h5"
+    done = runner.invoke(app, ["compress", "--walls", "--n", "48", "--phi0", "0.5", "--strain-step", "2e-3",
+                               "--target-pressure", "2", "--mu", "0.5", "--out", str(packed), "--quiet"])
+    assert done.exit_code == 0, done.output
+    frame = js.Packing.load(packed)
+    assert not frame.periodic and len(frame.wall_contacts) > 0
+    assert abs(frame.metadata["compression"]["pressure"] - 2.0) <= 0.02
+    done = runner.invoke(app, ["shear", str(packed), "--max-strain", "0.0039", "--strain-step", "1e-3",
+                               "--out", str(sheared), "--quiet"])
+    assert done.exit_code == 0, done.output
+    after = js.Packing.load(sheared)
+    assert not after.periodic and math.isclose(after.area, frame.area, rel_tol=1e-12)
+    assert math.isclose(math.log(after.box[0] / frame.box[0]), 4 * math.log(1.001), rel_tol=1e-9)  # 4 cycles
+    refused = runner.invoke(app, ["compress", "--walls", "--n", "48", "--backend", "lammps", "--quiet",
+                                  "--out", str(tmp_path / "x.h5")])
+    assert refused.exit_code != 0 and "packing.periodic = False" in refused.output
+    assert len(refused.output.strip().splitlines()) == 1 and not (tmp_path / "x.h5").exists()

@@ -124,6 +124,8 @@ def compress(
     protocol: Optional[str] = typer.Option(None, help="frictional | frictionless-until-jamming | agitated"),
     seed: Optional[int] = typer.Option(None, help="seed of the random dilute start [1]"),
     packing_fraction: Optional[float] = typer.Option(None, "--phi0", help="packing fraction of the dilute start [0.3]"),
+    walls: Optional[bool] = typer.Option(None, "--walls", help="inside four walls, the biaxial apparatus (LAMMPS fix "
+                                         "wall/gran hertz/history; docs/shear.md) [periodic]"),
     target_pressure: Optional[float] = typer.Option(None, help="target pressure [72, paper]"),
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance on every |F|, |τ| [1e-7, paper]"),
@@ -148,7 +150,8 @@ def compress(
     from .protocols import compress as run_compress
     from .protocols import resume_compress
 
-    overrides = {"packing": {k: v for k, v in dict(n=n, seed=seed, packing_fraction=packing_fraction).items() if v is not None},
+    overrides = {"packing": {k: v for k, v in dict(n=n, seed=seed, packing_fraction=packing_fraction,
+                                                   walled=walls).items() if v is not None},
                  "model": {k: v for k, v in dict(mu=mu, lever_arm=lever_arm, damping=damping,
                                                  restitution=restitution).items() if v is not None},
                  "compress": {k: v for k, v in dict(protocol=protocol, target_pressure=target_pressure,
@@ -203,7 +206,8 @@ class ShearProgress(CompressProgress):
 @app.command()
 @user_errors
 def shear(
-    packing: Path = typer.Argument(..., help="relaxed periodic packing file (HDF5), e.g. a compress result"),
+    packing: Path = typer.Argument(..., help="relaxed packing file (HDF5; periodic, or walled: its walls shear "
+                                   "it), e.g. a compress result"),
     out: Path = typer.Option(Path("sheared.h5"), "--out", "-o", help="output packing file (HDF5)"),
     max_strain: float = typer.Option(0.1, help="final strain γ = ln(L_x/L_x0)"),
     strain_step: float = typer.Option(1e-4, help="ε per cycle: L_x × (1 + ε), L_y / (1 + ε)"),

@@ -24,11 +24,12 @@ class PackingConfig(BaseModel):
     seed: int = 1
     radii: tuple[float, float] = (0.35, 0.49)
     fractions: tuple[float, float] = (0.5, 0.5)
+    walled: bool = Field(False, description="inside four walls (the biaxial apparatus) instead of periodic")
 
     def build(self, seed: int | None = None) -> Packing:
         """The random contact-free start (``Packing.random``); ``seed`` replaces the configured one."""
         return Packing.random(n=self.n, packing_fraction=self.packing_fraction, seed=self.seed if seed is None else seed,
-                              radii=self.radii, fractions=self.fractions)
+                              radii=self.radii, fractions=self.fractions, walled=self.walled)
 
 
 class _ModelConfigBase(BaseModel):

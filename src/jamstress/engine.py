@@ -818,8 +818,9 @@ def contact_statistics(state, mu, min_contacts):
     """Contact-network summary of the current state.
 
     Returns (virial Σ_c F_c·r_c, contacts, sliding contacts (|F_t| ≥ μ|F_n|(1−1e-9), μ > 0),
-    non-rattler particles, contacts between non-rattlers). Rattlers are removed iteratively:
-    particles with fewer than ``min_contacts`` contacts among the remaining ones.
+    non-rattler particles, contacts between non-rattlers, wall contacts of non-rattlers), pairs only in the
+    first three. Rattlers are removed iteratively: particles with fewer than ``min_contacts`` contacts among
+    the remaining ones, a wall contact (walls: the nearer wall of each axis) counting one for its disk.
     """
     pos = state.pos
     box = state.box
@@ -849,6 +850,13 @@ def contact_statistics(state, mu, min_contacts):
                 cap = mu * abs(fn) * (1.0 - 1e-9)
                 if ft2 >= cap * cap:
                     sliding += 1
+    walls = state.walls.force
+    wall_count = np.zeros(n, np.int64)
+    for i in range(walls.shape[0]):
+        for axis in range(2):
+            if walls[i, axis, 0] != 0.0 or walls[i, axis, 1] != 0.0:
+                wall_count[i] += 1
+    count += wall_count
     alive = np.ones(n, np.bool_)
     changed = True
     while changed:
@@ -868,8 +876,10 @@ def contact_statistics(state, mu, min_contacts):
                             count[i] -= 1
     kept = 0
     kept_contacts = 0
+    kept_walls = 0
     for p in range(n):
         if alive[p]:
             kept += 1
-            kept_contacts += count[p]
-    return virial, contacts, sliding, kept, kept_contacts // 2
+            kept_contacts += count[p] - wall_count[p]
+            kept_walls += wall_count[p]
+    return virial, contacts, sliding, kept, kept_contacts // 2, kept_walls

@@ -27,7 +27,7 @@ FORMAT = "jamstress"
 SCHEMA_VERSION = 1
 PARTICLE_FIELDS = ("ids", "positions", "radii", "masses", "inertia", "velocities", "omegas")
 CONTACT_FIELDS = ("i", "j", "force", "spring")
-WALL_FIELDS = ("i", "point", "force")
+WALL_FIELDS = ("i", "point", "force", "spring")  # spring: absent in files written before it was kept
 
 
 def _version() -> str:
@@ -118,8 +118,8 @@ def read_packing_group(f, path) -> dict:
     record["box"] = tuple(_read(f, "packing/box", path))
     record["contacts"] = {name: _read(f, f"packing/contacts/{name}", path) for name in CONTACT_FIELDS}
     g = f["packing"]
-    record["wall_contacts"] = ({name: _read(f, f"packing/wall_contacts/{name}", path) for name in WALL_FIELDS}
-                               if "wall_contacts" in g else None)
+    record["wall_contacts"] = ({name: _read(f, f"packing/wall_contacts/{name}", path) for name in WALL_FIELDS
+                                if name != "spring" or name in g["wall_contacts"]} if "wall_contacts" in g else None)
     try:
         record["metadata"] = json.loads(f.attrs.get("metadata", "{}"))
     except json.JSONDecodeError:

@@ -164,8 +164,8 @@ class HertzMindlin:
 
     def lammps_wall_commands(self, planes) -> list[str]:
         """LAMMPS ``fix wall/gran hertz/history`` commands of flat walls at x = planes[0], planes[1] and
-        y = planes[2], planes[3] with this model's constants: what a walled ``Simulation`` computes (under
-        ``boundary f f p``; the viscoelastic family only)."""
+        y = planes[2], planes[3] with this model's constants: what a walled ``Simulation`` computes with
+        ``lever_arm="lammps"`` (under ``boundary f f p``; the viscoelastic family only)."""
         if self.damping != "viscoelastic":
             raise fail("damping", self.damping, "fix wall/gran hertz/history has the viscoelastic damping only")
         args = self.lammps_pair_commands()[0].split(maxsplit=2)[2]

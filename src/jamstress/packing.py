@@ -107,24 +107,32 @@ class Contacts:
 class WallContacts:
     """Contacts of particles with the frame walls of a non-periodic packing (experiments).
 
-    i     : (M,) int64 particle index
-    point : (M, 2) contact point on the wall
-    force : (M, 2) force on particle i from the wall
+    i      : (M,) int64 particle index
+    point  : (M, 2) contact point on the wall
+    force  : (M, 2) force on particle i from the wall
+    spring : (M, 2) tangential spring history of the contact, as LAMMPS ``fix wall/gran hertz/history`` keeps
+             it (length units); zeros when unknown (an experiment's frame)
     """
 
     i: np.ndarray
     point: np.ndarray
     force: np.ndarray
+    spring: np.ndarray | None = None
 
     def __post_init__(self):
         i = _index_array("wall_contacts.i", self.i)
+        m = i.shape[0]
         point = _float_array("wall_contacts.point", self.point, (-1, 2))
         force = _float_array("wall_contacts.force", self.force, (-1, 2))
-        _check_length("wall_contacts.point", point, i.shape[0], "wall_contacts.i", "contact")
-        _check_length("wall_contacts.force", force, i.shape[0], "wall_contacts.i", "contact")
+        spring = (np.zeros((m, 2)) if self.spring is None
+                  else _float_array("wall_contacts.spring", self.spring, (-1, 2)))
+        _check_length("wall_contacts.point", point, m, "wall_contacts.i", "contact")
+        _check_length("wall_contacts.force", force, m, "wall_contacts.i", "contact")
+        _check_length("wall_contacts.spring", spring, m, "wall_contacts.i", "contact")
         object.__setattr__(self, "i", i)
         object.__setattr__(self, "point", point)
         object.__setattr__(self, "force", force)
+        object.__setattr__(self, "spring", spring)
 
     @classmethod
     def empty(cls) -> "WallContacts":
@@ -270,13 +278,19 @@ class Packing:
     @classmethod
     def random(cls, n: int, packing_fraction: float, seed: int, *, radii=(0.35, 0.49),
                fractions=(0.5, 0.5), aspect_ratio: float = 1.0, convention: str = "disk",
-               density: float = 1.0, max_attempts_per_particle: int = 10_000) -> "Packing":
+               density: float = 1.0, max_attempts_per_particle: int = 10_000,
+               walled: bool = False) -> "Packing":
         """N disks at random, no overlap and no contact, in a box sized for ``packing_fraction``.
 
         Radii are drawn with exactly round(n·fraction) disks of each size (the last size takes
         the rest), shuffled with ``seed``; positions by random sequential addition, largest disks
         first. Reproducible from ``seed``. Raises if the density cannot be reached (random
         sequential addition saturates near φ ≈ 0.5; compress from a dilute state instead).
+
+        ``walled``: a frame inside four walls (``periodic=False``), for the biaxial apparatus: the
+        same disks padded by the largest radius on every side, so that none touches a wall; the
+        frame's packing fraction is then that much below ``packing_fraction``
+        (φ · L_x L_y / ((L_x + 2R_max)(L_y + 2R_max))).
         """
         n = int(n)
         if n < 1:
@@ -321,9 +335,14 @@ class Packing:
                 raise fail("packing_fraction", phi,
                            f"placed only {placed} of {n} disks without contact after {attempts} attempts; "
                            "random sequential addition saturates near 0.5, start dilute and compress")
-        return cls(box=tuple(box), positions=positions, radii=r, convention=convention, density=density,
-                   metadata={"created_by": "Packing.random", "seed": int(seed), "packing_fraction": phi}
-                   ).spatially_sorted()
+        packing = cls(box=tuple(box), positions=positions, radii=r, convention=convention, density=density,
+                      metadata={"created_by": "Packing.random", "seed": int(seed), "packing_fraction": phi}
+                      ).spatially_sorted()
+        if not walled:
+            return packing
+        pad = float(r.max())
+        return packing.replace(box=(box[0] + 2 * pad, box[1] + 2 * pad), positions=packing.positions + pad,
+                               periodic=False, metadata={**packing.metadata, "walled": True})
 
     def spatially_sorted(self, cell: float | None = None) -> "Packing":
         """The same packing with particles renumbered along a serpentine path through square cells
@@ -339,7 +358,7 @@ class Packing:
         c = self.contacts
         contacts = Contacts(i=new_index[c.i], j=new_index[c.j], force=c.force, spring=c.spring)
         w = self.wall_contacts
-        walls = WallContacts(i=new_index[w.i], point=w.point, force=w.force)
+        walls = WallContacts(i=new_index[w.i], point=w.point, force=w.force, spring=w.spring)
         return self.replace(positions=self.positions[order], radii=self.radii[order],
                             velocities=self.velocities[order], omegas=self.omegas[order], masses=self.masses[order],
                             inertia=self.inertia[order], ids=self.ids[order], contacts=contacts, wall_contacts=walls)

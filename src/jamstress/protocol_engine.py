@@ -69,6 +69,8 @@ class SimulationEngine:
     def load(cls, checkpoint, *, threads: int | None = None, backend: str = "numba") -> "SimulationEngine":
         sim = Simulation.load(checkpoint, threads=threads)
         backends.get(backend).require_lever_arm(sim.model.lever_arm)
+        if sim.walled:
+            backends.get(backend).require("walls", "packing.periodic", False)
         sim.backend = backend
         return cls(sim)
 

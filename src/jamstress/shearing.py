@@ -140,6 +140,8 @@ class Shearer(protocol_run.CycleProtocol):
             engine = protocol_run.open_engine(backend, packing, model, settings, threads=threads)
         super().__init__(model, settings, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
                          progress=progress, backend=backend, engine=engine)
+        if settings.hold_pressure is not None and self.sim.walled:
+            raise fail("hold_pressure", settings.hold_pressure, "a walled frame shears at constant area only")
         self.strain = 0.0
         self.pressure_tries = 0
 
@@ -265,8 +267,6 @@ def shear(packing: Packing, model: HertzMindlin, *, checkpoint=None, checkpoint_
     if not isinstance(model, HertzMindlin):
         raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
     s = shear_settings_from(**settings)
-    if not packing.periodic and s.hold_pressure is not None:
-        raise fail("hold_pressure", s.hold_pressure, "a walled frame shears at constant area only")
     return Shearer(packing, model, s, checkpoint=checkpoint, checkpoint_interval=checkpoint_interval,
                    progress=progress, threads=threads).run()
 

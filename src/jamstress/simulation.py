@@ -19,8 +19,15 @@ SORTS = ("auto", "once", "off")
 RESORT_SPREAD = 2.0  # "auto": re-sort once the mean index distance of listed pairs doubled since the last sort
 
 
+def _check_wall_damping(model: HertzMindlin) -> None:
+    if model.damping != "viscoelastic":
+        raise fail("model.damping", model.damping, "walls follow fix wall/gran hertz/history: the viscoelastic "
+                   "damping only")
+
+
 class Simulation:
-    """Velocity-Verlet dynamics of a periodic packing, step by step as LAMMPS ``fix nve/sphere disc``.
+    """Velocity-Verlet dynamics of a periodic packing or a walled frame, step by step as LAMMPS
+    ``fix nve/sphere disc`` (and ``fix wall/gran hertz/history`` for the walls).
 
     Construction does what a LAMMPS ``run`` does at setup: it builds the neighbor list and
     computes forces without incrementing the tangential history. ``run`` then continues one
@@ -65,9 +72,7 @@ class Simulation:
         self.backend = backends.get(backend).name
         if not packing.periodic:
             backends.get(backend).require("walls", "packing.periodic", False)
-            if model.damping != "viscoelastic":
-                raise fail("model.damping", model.damping, "walls follow fix wall/gran hertz/history: "
-                           "the viscoelastic damping only")
+            _check_wall_damping(model)
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise fail("dt", dt, "the time step must be a positive number")
         r_min = float(packing.radii.min())
@@ -121,7 +126,7 @@ class Simulation:
             pos=pos, vel=np.ascontiguousarray(packing.velocities[o]), omega=packing.omegas[o].copy(),
             force=np.zeros((n, 2)), torque=np.zeros(n), radii=packing.radii[o].copy(), mass=packing.masses[o].copy(),
             kick_v=kick_v[o].copy(), kick_w=kick_w[o].copy(), box=box, pos_build=pos.copy(), box_build=box.copy(),
-            pairs=engine.empty_pair_list(n), walls=self._new_walls(frame, n))
+            pairs=engine.empty_pair_list(n), walls=self._new_walls(frame, packing))
         self._inertia = packing.inertia[o].copy()
         self._with_threads(self._setup, packing.contacts)
         self._sorted_spread = self._pair_spread()
@@ -139,13 +144,25 @@ class Simulation:
             return kick_v, (half / factor) / r2m
         return kick_v, half / packing.inertia
 
-    def _new_walls(self, frame: np.ndarray, n: int) -> engine.Walls:
-        """The frame's four walls at rest, springs zero (a walled packing keeps no wall history); none if periodic."""
+    def _new_walls(self, frame: np.ndarray, packing: Packing) -> engine.Walls:
+        """The frame's four walls at rest, each disk's wall springs those of its wall contacts (zero where the
+        packing has none, an experiment's frame); none if periodic."""
         if not self._margin:
             return engine.no_walls()
         m = self._margin
-        return engine.Walls(np.array([m, m + frame[0], m, m + frame[1]]), frame.copy(), np.zeros((n, 2, 2)),
-                            np.zeros((n, 2, 2)))
+        n = packing.n
+        spring = np.zeros((n, 2, 2))
+        w = packing.wall_contacts
+        offset = packing.positions[w.i] - w.point
+        axis = np.argmax(np.abs(offset), axis=1)  # a contact on an x wall is offset along x only, and so on
+        kept = np.any(w.spring != 0.0, axis=1)
+        apart = np.nonzero(kept & (np.abs(offset[np.arange(len(w)), axis]) >= packing.radii[w.i]))[0]
+        if apart.size:
+            k = apart[0]
+            raise fail(f"wall_contacts.spring[{k}]", tuple(w.spring[k]), f"disk {w.i[k]} does not touch the wall at "
+                       f"{tuple(w.point[k])}; its history cannot be kept")
+        spring[self._rank[w.i[kept]], axis[kept]] = w.spring[kept]
+        return engine.Walls(np.array([m, m + frame[0], m, m + frame[1]]), frame.copy(), spring, np.zeros((n, 2, 2)))
 
     @property
     def walled(self) -> bool:
@@ -303,6 +320,8 @@ class Simulation:
         factors = np.array([factor_x, fy])
         frame = s.walls.frame * factors if self.walled else s.box * factors
         new_box = frame + 2.0 * m
+        if self.walled and np.any(frame <= 2.0 * self.r_max):
+            raise fail("frame", tuple(frame), f"narrower than the largest diameter ({2.0 * self.r_max:g})")
         if np.any(new_box < 2.0 * (2.0 * self.r_max + self.skin)):
             raise fail("box", tuple(new_box), "too small for the neighbor list (two interaction ranges)")
         if not self.walled:
@@ -402,14 +421,15 @@ class Simulation:
     @property
     def wall_contacts(self) -> WallContacts:
         """Disks touching a wall (indices of the packing given, x walls before y walls, each by index) with
-        the contact point on the wall (frame coordinates) and the wall's force on the disk."""
+        the contact point on the wall (frame coordinates), the wall's force on the disk and the contact's spring."""
         if not self.walled:
             return WallContacts.empty()
         w = self._state.walls
         pos = self.positions
-        force = np.empty_like(w.force)
+        force, spring = np.empty_like(w.force), np.empty_like(w.spring)
         force[self._order] = w.force
-        i, point, f = [], [], []
+        spring[self._order] = w.spring
+        i, point, f, s = [], [], [], []
         for axis in (0, 1):
             touching = np.nonzero(np.any(force[:, axis] != 0.0, axis=1))[0]
             lo, hi = 0.0, w.frame[axis]  # the nearer wall, as the engine chose it
@@ -418,7 +438,9 @@ class Simulation:
             i.append(touching)
             point.append(foot)
             f.append(force[touching, axis])
-        return WallContacts(i=np.concatenate(i), point=np.concatenate(point), force=np.concatenate(f))
+            s.append(spring[touching, axis])
+        return WallContacts(i=np.concatenate(i), point=np.concatenate(point), force=np.concatenate(f),
+                            spring=np.concatenate(s))
 
     @property
     def packing(self) -> Packing:
@@ -441,12 +463,13 @@ class Simulation:
 
         Z = 2·contacts/N; ``z_mechanical`` excludes rattlers, removed iteratively: particles with
         fewer than 3 contacts (μ = 0) or 2 contacts (μ > 0) among the remaining ones. A walled frame's
-        pressure is that of the frame's area, its wall contacts in the virial (F_w · (x_i − foot)); Z counts
-        pairs only, and ``wall_contacts`` counts the disks' wall contacts.
+        pressure is that of the frame's area, its wall contacts in the virial (F_w · (x_i − foot)); Z and the
+        sliding fraction count pairs only, ``wall_contacts`` counts the disks' wall contacts, and in
+        ``z_mechanical`` and the rattler removal a wall contact counts one for its disk.
         """
         min_contacts = 3 if self.model.mu == 0.0 else 2
-        virial, contacts, sliding, kept, kept_contacts = engine.contact_statistics(self._state, self.model.mu,
-                                                                                   min_contacts)
+        virial, contacts, sliding, kept, kept_contacts, kept_walls = engine.contact_statistics(
+            self._state, self.model.mu, min_contacts)
         n = self._order.shape[0]
         box = self.box
         walls = {}
@@ -455,7 +478,7 @@ class Simulation:
             virial += float(np.sum(w.force * (self.positions[w.i] - w.point)))
             walls = {"wall_contacts": len(w)}
         return {**walls, "pressure": virial / (2.0 * box[0] * box[1]), "contacts": contacts,
-                "z": 2.0 * contacts / n, "z_mechanical": 2.0 * kept_contacts / kept if kept else 0.0,
+                "z": 2.0 * contacts / n, "z_mechanical": (2.0 * kept_contacts + kept_walls) / kept if kept else 0.0,
                 "rattler_fraction": 1.0 - kept / n, "sliding_fraction": sliding / contacts if contacts else 0.0}
 
     @property
@@ -467,9 +490,12 @@ class Simulation:
         """Switch the contact model between steps (e.g. friction on at jamming); optionally zero all springs."""
         if not isinstance(model, HertzMindlin):
             raise fail("model", type(model).__name__, "expected a jamstress.HertzMindlin")
+        if self.walled:
+            _check_wall_damping(model)
         self.model = model
         if reset_springs:
             self._state.pairs.spring[:] = 0.0
+            self._state.walls.spring[:] = 0.0
 
     def set_viscous_damping(self, rate: float) -> None:
         """Change the background velocity damping rate γ (1/time) between steps (0: pure NVE)."""

@@ -17,7 +17,7 @@ import numba
 import numpy as np
 from numba import config, cuda
 
-from .. import engine
+from .. import backends, engine
 from ..errors import JamstressError, fail
 from ..geometry import minimum_image
 from ..model import HertzMindlin
@@ -100,6 +100,9 @@ class DeviceBatch:
                  growth_margin: int = DEFAULT_MARGIN, log_capacity: int = 256,
                  kick_capacity: int = DEFAULT_KICK_CAPACITY):
         sims = _checked_list(simulations, "simulations", Simulation, "system")
+        for k, sim in enumerate(sims):
+            if sim.walled:
+                backends.get("cuda").require("walls", f"simulations[{k}].walled", True)
         for name, value in (("slot_capacity", slot_capacity), ("cell_capacity", cell_capacity)):
             if value is not None and not (isinstance(value, int) and value >= 1):
                 raise fail(name, value, "must be a positive integer or None")
@@ -459,6 +462,9 @@ def compress_batch(packings, model, settings_list, *, chunk_steps: int = DEFAULT
     sims = []
     for k, s in enumerate(settings):
         check_settings_on("cuda", s, f"settings_list[{k}]")
+    for k, p in enumerate(packings):
+        if not p.periodic:  # before any Simulation is built
+            backends.get("cuda").require("walls", f"packings[{k}].periodic", False)
     for p, m, s in zip(packings, models, settings):
         start = m.with_mu(0.0) if s.protocol == "frictionless-until-jamming" else m
         sims.append(Simulation(p, start, s.dt, skin=s.skin))
