@@ -6,8 +6,9 @@ inside its walls as it is (``benchmarks/shear_walled.py``: its wall contacts are
 dark-field image with a 1 px PSF and 2 % noise at
 100 px per small diameter (``jamstress photoelastic render``), solves the image for the contact forces from the
 known geometry (``jamstress photoelastic solve --packing``), and runs ``jamstress analyze`` on the solved frame and
-on the true one. Prints, and appends to ``docs/shear_photoelastic.json``, one row: the force errors of the solve
-and each sector's S_P(k, θ) and S_τ(k, θ), solved against true, in the lowest k-bins.
+on the true one. Prints, and writes to ``docs/shear_photoelastic.json`` (a rerun of the same input replaces its
+row), one row: the force errors of the solve and each sector's S_P(k, θ) and S_τ(k, θ), solved against true, in
+the lowest k-bins.
 
     python benchmarks/shear_photoelastic.py runs/shear/n1600/frictional/sample_000.sheared.h5 [--frame 0.6]
     python benchmarks/shear_photoelastic.py runs/shear_walled/n500-frictional-s1.sheared.h5   # sheared in walls
@@ -89,8 +90,11 @@ def main(argv=None) -> int:
            "ok_fraction": float(np.mean(err <= 0.05 * (mag + 0.4 * mag.mean()))),
            "solved": got, "true": want}
     RECORDS.parent.mkdir(parents=True, exist_ok=True)
-    with open(RECORDS, "a") as out:
-        out.write(json.dumps(row) + "\n")
+    rows = [json.loads(line) for line in RECORDS.read_text().splitlines()] if RECORDS.exists() else []
+    rows = [r for r in rows if (r["sheared"], r["frame"]) != (row["sheared"], row["frame"])]  # a rerun replaces
+    tmp = RECORDS.with_name(RECORDS.name + ".tmp")
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in [*rows, row]))
+    tmp.replace(RECORDS)
     print(f"{frame.n} disks, {len(f)} contacts, {len(w)} wall contacts "
           f"(median |ΔF|/|F| {row['median_rel_err_walls']}): median |ΔF|/|F| (|F| > mean) {row['median_rel_err_above_mean']:.4f}, "
           f"{100 * row['ok_fraction']:.1f} % within 0.05(|F| + 0.4<|F|>); wall {wall}")
