@@ -6,7 +6,7 @@ inside its walls as it is (``benchmarks/shear_walled.py``: its wall contacts are
 dark-field image with a 1 px PSF and 2 % noise at
 100 px per small diameter (``jamstress photoelastic render``), solves the image for the contact forces from the
 known geometry (``jamstress photoelastic solve --packing``), and runs ``jamstress analyze`` on the solved frame and
-on the true one. Prints, and writes to ``docs/shear_photoelastic.json`` (a rerun of the same input replaces its
+on the true one. Prints, and writes to ``docs/shear_photoelastic.jsonl`` (a rerun of the same input replaces its
 row), one row: the force errors of the solve and each sector's S_P(k, θ) and S_τ(k, θ), solved against true, in
 the lowest k-bins.
 
@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from photo_roundtrip import centre_delta_sigma  # noqa: E402
 
 JAMSTRESS = str(Path(sys.executable).parent / "jamstress")
-RECORDS = Path("docs/shear_photoelastic.json")
+RECORDS = Path("docs/shear_photoelastic.jsonl")
 
 
 def cli(*args) -> float:

@@ -7,7 +7,7 @@ is compressed inside its walls to P = 72 with the campaign's calibrated model an
 (``shear_campaign.SHEAR``: ε 1e-4, every |F|, |τ| < 1e-6, at most 2e5 MD steps per relaxation) to ``--max-strain``.
 Both packings are walled (``periodic=False``, wall contacts included) and go through ``jamstress analyze`` and
 ``benchmarks/shear_photoelastic.py`` as an experiment's frame does. Writes one row per run to
-``docs/shear_walled.json``: the compression's summary and the shear's stress–strain log (a rerun of the same
+``docs/shear_walled.jsonl``: the compression's summary and the shear's stress–strain log (a rerun of the same
 n, seed, protocol and strain replaces its row). Both stages checkpoint and resume.
 
     python benchmarks/shear_walled.py [--n 500] [--seed 1] [--protocol frictional] [--max-strain 0.05]
@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from shear_campaign import LOG_FIELDS, SHEAR  # noqa: E402
 
 RUNS = Path("runs/shear_walled")
-RECORDS = Path("docs/shear_walled.json")
+RECORDS = Path("docs/shear_walled.jsonl")
 
 
 def compressed_frame(stem: Path, n: int, seed: int, protocol: str, model: js.HertzMindlin):
