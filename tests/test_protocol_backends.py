@@ -113,7 +113,7 @@ def test_capped_cycles_relax_the_final_state_and_jam_as_configured(backend, simu
 def test_a_quenched_gas_starts_every_cycle_before_jamming_at_rest(backend, simulated):
     """quench_until_jamming zeroes v and ω after each relaxation: the first cycle still carries the start's heat
     (the gas meets no contact, so NVE would keep it all), the next cycles that meet no contact end at rest, and
-    the dilute phase stays orders of magnitude colder than the start; after jamming the cycles run NVE."""
+    the dilute phase stays orders of magnitude colder than the start, and the run jams."""
     r = _results("quenched_gas", backend, simulated)
     ke, jammed = r["log_kinetic_energy"], r["log_jammed"].astype(bool)
     start = float(r["start_kinetic_energy"])
