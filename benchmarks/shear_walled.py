@@ -19,6 +19,7 @@ import json
 import sys
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 import jamstress as js
@@ -36,15 +37,19 @@ def compressed_frame(stem: Path, n: int, seed: int, protocol: str, model: js.Her
     """The frame compressed inside its walls (``Packing.random(walled=True)``: the periodic start padded by R_max,
     none on a wall), resumed from its checkpoint or read back when done; returns (packing, summary)."""
     done, ckpt = Path(f"{stem}.h5"), Path(f"{stem}.ckpt.h5")
+    settings = {**scaling.RUNGS[scaling.Q2_RUNG], "dt": scaling.DT, "target_pressure": 72.0}
     if done.exists():
         packing = js.Packing.load(done)
+        made = packing.metadata["settings"]
+        springless = model.mu > 0 and not np.any(packing.wall_contacts.spring)
+        if springless or any(made[k] != v for k, v in settings.items()):
+            sys.exit(f"{done}: made with other settings or without wall springs (an older jamstress); remove it")
         return packing, packing.metadata["compression"]
     if ckpt.exists():
         result = js.resume_compress(ckpt)
     else:
         start = js.Packing.random(n=n, packing_fraction=scaling.START_PACKING_FRACTION, seed=seed, walled=True)
-        result = js.compress(start, model, protocol, checkpoint=ckpt, dt=scaling.DT, target_pressure=72.0,
-                             **scaling.RUNGS[scaling.Q2_RUNG])
+        result = js.compress(start, model, protocol, checkpoint=ckpt, **settings)
     result.save(done)
     ckpt.unlink(missing_ok=True)
     return result.packing, result.summary
@@ -54,6 +59,10 @@ def sheared_frame(stem: Path, start: js.Packing, model: js.HertzMindlin, max_str
     """The frame sheared by its walls at constant area, resumed from its checkpoint; returns the ShearResult."""
     ckpt = Path(f"{stem}.sheared.ckpt.h5")
     if ckpt.exists():
+        with h5py.File(ckpt, "r") as f:
+            planned = json.loads(f["protocol"].attrs["settings"])["max_strain"]
+        if planned != max_strain:
+            sys.exit(f"{ckpt}: a shear to γ = {planned:g}, not {max_strain:g}; remove it")
         result = js.resume_shear(ckpt)
     else:
         result = js.shear(start, model, checkpoint=ckpt, dt=scaling.DT, max_strain=max_strain,

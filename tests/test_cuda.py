@@ -215,7 +215,7 @@ class TestCudaEqualsNumba:
                 assert np.array_equal(whole[name], chunked[name]), name
 
 
-def test_backend_errors_are_one_line():
+def test_backend_errors_are_one_line(tmp_path):
     p = js.Packing.random(n=20, packing_fraction=0.3, seed=0)
     with pytest.raises(js.JamstressError, match="backend = 'gpu'"):
         js.Simulation(p, js.HertzMindlin(), dt=1e-4, backend="gpu")
@@ -228,6 +228,12 @@ def test_backend_errors_are_one_line():
         compress_batch([walled], js.HertzMindlin(), [{}])
     with pytest.raises(js.JamstressError, match=r"^simulations\[0\].walled = True: needs walls"):
         DeviceBatch([js.Simulation(walled, js.HertzMindlin(), dt=1e-4)])
+    from jamstress.ensemble import ensemble_spec, run_ensembles
+
+    spec = ensemble_spec(samples=1, packing={"n": 20, "walled": True}, compress={"protocol": "frictional"})
+    with pytest.raises(js.JamstressError, match=r"^frictional.packing.walled = True: needs walls"):
+        run_ensembles([spec], tmp_path / "ens", backend="cuda")
+    assert not (tmp_path / "ens").exists()
 
 
 @pytest.mark.gpu

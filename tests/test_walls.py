@@ -4,6 +4,7 @@
 import functools
 import math
 
+import h5py
 import numba
 import numpy as np
 import pytest
@@ -129,6 +130,16 @@ def test_compressing_inside_walls_balances_every_disk_against_pairs_and_walls(tm
     assert np.array_equal(loaded.wall_contacts.spring, again.wall_contacts.spring)
     loaded.set_model(MODEL, reset_springs=True)
     assert not np.any(loaded.engine_state.walls.spring) and not np.any(loaded.engine_state.pairs.spring)
+    # a file written before wall springs were kept reads them as zeros; two springs for one disk's wall are refused
+    with h5py.File(tmp_path / "frame.h5", "a") as f:
+        del f["packing/wall_contacts/spring"]
+    assert not np.any(js.Packing.load(tmp_path / "frame.h5").wall_contacts.spring)
+    w = q.wall_contacts
+    twice = q.replace(wall_contacts=js.WallContacts(i=np.r_[w.i, w.i[:1]], point=np.r_[w.point, w.point[:1]],
+                                                    force=np.r_[w.force, w.force[:1]],
+                                                    spring=np.r_[w.spring, w.spring[:1] + 1e-6]))
+    with pytest.raises(JamstressError, match=r"^wall_contacts.spring\[\d+\] = .*has two springs"):
+        js.Simulation(twice, MODEL, 1e-4)
 
 
 def test_shearing_inside_walls_keeps_the_area_and_loads_the_compressed_axis(tmp_path):
@@ -173,8 +184,11 @@ def test_walled_frames_refuse_what_the_walls_do_not_have():
         js.Simulation(frame, MODEL, 1e-4).deform(1.0, 2 * frame.radii.max() / frame.box[1])
     far = frame.replace(wall_contacts=js.WallContacts(i=[0], point=[[0.0, frame.positions[0, 1]]], force=[[1.0, 0.0]],
                                                       spring=[[0.0, 1e-3]]))
-    with pytest.raises(JamstressError, match=r"^wall_contacts.spring\[0\] = .*does not touch the wall"):
+    with pytest.raises(JamstressError, match=r"^wall_contacts.spring\[0\] = .*does not touch the nearer wall"):
         js.Simulation(far, MODEL, 1e-4)
+    with pytest.raises(JamstressError, match=r"^packing.box = .*wider than the largest diameter"):
+        js.Simulation(frame.replace(box=(frame.box[0], 1.5 * frame.radii.max()), positions=[[1.0, 0.5]] * frame.n),
+                      MODEL, 1e-4)
     for backend in ("lammps", "cuda"):  # refused before anything starts, without LAMMPS or a GPU here
         with pytest.raises(JamstressError, match=f"^packing.periodic = False: needs walls, which the {backend}"):
             js.compress(frame, MODEL, backend=backend)

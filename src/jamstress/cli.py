@@ -124,8 +124,8 @@ def compress(
     protocol: Optional[str] = typer.Option(None, help="frictional | frictionless-until-jamming | agitated"),
     seed: Optional[int] = typer.Option(None, help="seed of the random dilute start [1]"),
     packing_fraction: Optional[float] = typer.Option(None, "--phi0", help="packing fraction of the dilute start [0.3]"),
-    walls: Optional[bool] = typer.Option(None, "--walls", help="inside four walls, the biaxial apparatus (LAMMPS fix "
-                                         "wall/gran hertz/history; docs/shear.md) [periodic]"),
+    walls: Optional[bool] = typer.Option(None, "--walls/--no-walls", help="inside four walls, the biaxial apparatus "
+                                         "(LAMMPS fix wall/gran hertz/history; docs/shear.md) [periodic]"),
     target_pressure: Optional[float] = typer.Option(None, help="target pressure [72, paper]"),
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance on every |F|, |τ| [1e-7, paper]"),

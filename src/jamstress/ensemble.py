@@ -385,6 +385,8 @@ def run_ensembles(specs: list[EnsembleSpec], outdir, *, workers: int | None = No
         b.require("bitwise_resume", "backend", backend)  # workers checkpoint and resume every sample
     for spec in specs:
         check_settings_on(backend, spec.compress, f"{spec.protocol}.compress")
+        if spec.packing.walled:
+            b.require("walls", f"{spec.protocol}.packing.walled", True)
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise fail("out", str(outdir), "exists and is not a directory")

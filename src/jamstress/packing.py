@@ -341,8 +341,11 @@ class Packing:
         if not walled:
             return packing
         pad = float(r.max())
-        return packing.replace(box=(box[0] + 2 * pad, box[1] + 2 * pad), positions=packing.positions + pad,
-                               periodic=False, metadata={**packing.metadata, "walled": True})
+        frame = (box[0] + 2 * pad, box[1] + 2 * pad)
+        return packing.replace(box=frame, positions=packing.positions + pad, periodic=False,
+                               metadata={**packing.metadata, "walled": True,
+                                         "packing_fraction": float(np.pi * np.sum(r * r) / (frame[0] * frame[1])),
+                                         "packing_fraction_before_padding": phi})
 
     def spatially_sorted(self, cell: float | None = None) -> "Packing":
         """The same packing with particles renumbered along a serpentine path through square cells

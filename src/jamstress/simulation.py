@@ -73,6 +73,9 @@ class Simulation:
         if not packing.periodic:
             backends.get(backend).require("walls", "packing.periodic", False)
             _check_wall_damping(model)
+            if min(packing.box) <= 2.0 * float(packing.radii.max()):
+                raise fail("packing.box", tuple(float(b) for b in packing.box),
+                           f"a walled frame must be wider than the largest diameter ({2.0 * packing.radii.max():g})")
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise fail("dt", dt, "the time step must be a positive number")
         r_min = float(packing.radii.min())
@@ -153,14 +156,23 @@ class Simulation:
         n = packing.n
         spring = np.zeros((n, 2, 2))
         w = packing.wall_contacts
-        offset = packing.positions[w.i] - w.point
-        axis = np.argmax(np.abs(offset), axis=1)  # a contact on an x wall is offset along x only, and so on
+        rows = np.arange(len(w))
+        axis = np.argmax(np.abs(packing.positions[w.i] - w.point), axis=1)  # an x wall's contact: offset along x
+        x = packing.positions[w.i, axis]
+        nearer = np.where(x < frame[axis] - x, 0.0, frame[axis])  # the wall of that axis the engine meets
+        gap = np.minimum(x, frame[axis] - x)
         kept = np.any(w.spring != 0.0, axis=1)
-        apart = np.nonzero(kept & (np.abs(offset[np.arange(len(w)), axis]) >= packing.radii[w.i]))[0]
-        if apart.size:
-            k = apart[0]
-            raise fail(f"wall_contacts.spring[{k}]", tuple(w.spring[k]), f"disk {w.i[k]} does not touch the wall at "
-                       f"{tuple(w.point[k])}; its history cannot be kept")
+        wrong = kept & ((w.point[rows, axis] != nearer) | (gap >= packing.radii[w.i] * (1.0 + 1e-12)))
+        key = w.i * 2 + axis  # one history per disk and axis
+        seen, count = np.unique(key[kept], return_counts=True)
+        twice = kept & np.isin(key, seen[count > 1])
+        for bad, why in ((wrong, "does not touch the nearer wall of that axis at {point}"),
+                         (twice, "has two springs with the wall at {point}")):
+            if np.any(bad):
+                k = int(np.nonzero(bad)[0][0])
+                raise fail(f"wall_contacts.spring[{k}]", tuple(w.spring[k].tolist()),
+                           f"disk {w.i[k]} " + why.format(point=tuple(w.point[k].tolist()))
+                           + "; its history cannot be kept")
         spring[self._rank[w.i[kept]], axis[kept]] = w.spring[kept]
         return engine.Walls(np.array([m, m + frame[0], m, m + frame[1]]), frame.copy(), spring, np.zeros((n, 2, 2)))
 
@@ -321,7 +333,7 @@ class Simulation:
         frame = s.walls.frame * factors if self.walled else s.box * factors
         new_box = frame + 2.0 * m
         if self.walled and np.any(frame <= 2.0 * self.r_max):
-            raise fail("frame", tuple(frame), f"narrower than the largest diameter ({2.0 * self.r_max:g})")
+            raise fail("frame", tuple(frame.tolist()), f"no wider than the largest diameter ({2.0 * self.r_max:g})")
         if np.any(new_box < 2.0 * (2.0 * self.r_max + self.skin)):
             raise fail("box", tuple(new_box), "too small for the neighbor list (two interaction ranges)")
         if not self.walled:
