@@ -105,7 +105,7 @@ class Contacts:
 
 @dataclass(frozen=True, eq=False)
 class WallContacts:
-    """Contacts of particles with the frame walls of a non-periodic packing (experiments).
+    """Contacts of particles with the frame walls of a non-periodic packing (an experiment's, or a walled simulation).
 
     i      : (M,) int64 particle index
     point  : (M, 2) contact point on the wall
