@@ -209,6 +209,7 @@ def test_the_command_line_compresses_inside_walls_and_shears_by_them(tmp_path):
     from typer.testing import CliRunner
 
     from jamstress.cli import app
+    from jamstress.h5 import load_model
 
     runner = CliRunner()
     packed, sheared = tmp_path / "frame.h5", tmp_path / "sheared.h5"
@@ -224,6 +225,17 @@ def test_the_command_line_compresses_inside_walls_and_shears_by_them(tmp_path):
     after = js.Packing.load(sheared)
     assert not after.periodic and math.isclose(after.area, frame.area, rel_tol=1e-12)
     assert math.isclose(math.log(after.box[0] / frame.box[0]), 4 * math.log(1.001), rel_tol=1e-9)  # 4 cycles
+    # an imported frame holds no model: --model gives it one, as a run file's [model] table
+    bare, toml = tmp_path / "bare.h5", tmp_path / "model.toml"
+    frame.save(bare)
+    toml.write_text("[model]\nmu = 0.5\n")
+    done = runner.invoke(app, ["shear", str(bare), "--max-strain", "0.0019", "--strain-step", "1e-3", "--quiet",
+                               "--out", str(tmp_path / "bare_sheared.h5")])
+    assert done.exit_code != 0 and "holds no model: give one with --model" in done.output
+    done = runner.invoke(app, ["shear", str(bare), "--max-strain", "0.0019", "--strain-step", "1e-3", "--quiet",
+                               "--model", str(toml), "--out", str(tmp_path / "bare_sheared.h5")])
+    assert done.exit_code == 0, done.output
+    assert js.HertzMindlin.from_dict(load_model(tmp_path / "bare_sheared.h5")).mu == 0.5
     refused = runner.invoke(app, ["compress", "--walls", "--n", "48", "--backend", "lammps", "--quiet",
                                   "--out", str(tmp_path / "x.h5")])
     assert refused.exit_code != 0 and "packing.periodic = False" in refused.output

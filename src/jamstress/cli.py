@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import tomllib
 import warnings
 from collections import deque
 from functools import wraps
@@ -220,10 +221,14 @@ def shear(
     checkpoint: Optional[Path] = typer.Option(None, help="checkpoint file [<out>.ckpt.h5]"),
     checkpoint_every: float = typer.Option(300.0, help="seconds between checkpoints"),
     resume: bool = typer.Option(False, help="continue from the checkpoint"),
+    model_file: Optional[Path] = typer.Option(None, "--model", help="TOML file whose [model] table (compress "
+                                              "--config's) is the contact model [the packing's; needed for an "
+                                              "imported frame, which holds none]"),
     quiet: bool = typer.Option(False, help="no live progress display"),
 ):
     """Shear a relaxed packing quasi-statically at constant area or pressure (docs/shear.md): x stretched, y
     compressed."""
+    from .config import load_run_config
     from .h5 import load_metadata, load_model
     from .model import HertzMindlin
     from .packing import Packing
@@ -238,9 +243,15 @@ def shear(
                 if not packing.exists():
                     raise fail("packing", str(packing), "no such file")
                 start = Packing.load(packing)
-                model = load_model(packing)
+                if model_file is not None:
+                    cfg = load_run_config(model_file)  # a missing or bad file: one line that names it
+                    if "model" not in tomllib.loads(model_file.read_text()):
+                        raise fail("model", str(model_file), "has no [model] table")
+                    model = cfg.model.build().to_dict()
+                else:
+                    model = load_model(packing)
                 if model is None:
-                    raise fail("packing", str(packing), "holds no model: shear needs the packing's contact model")
+                    raise fail("packing", str(packing), "holds no model: give one with --model run.toml ([model])")
                 compressed = load_metadata(packing).get("settings", {})
                 settings = shear_settings_from(max_strain=max_strain, strain_step=strain_step, force_tol=force_tol,
                                                dt=dt or compressed.get("dt", 2e-4), max_relax_steps=max_relax_steps,
