@@ -16,6 +16,7 @@ the lowest k-bins.
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -83,7 +84,7 @@ def main(argv=None) -> int:
     mag, err = np.hypot(*f.T), np.hypot(*(g - f).T)
     big = mag > mag.mean()
     wall_err = np.hypot(*(solved.wall_contacts.force - w.force).T) / np.hypot(*w.force.T) if len(w) else np.zeros(0)
-    row = {"sheared": str(a.sheared), "frame": a.frame, "n_disks": frame.n, "contacts": len(f), "ppu": ppu,
+    row = {"sheared": os.path.relpath(a.sheared), "frame": a.frame, "n_disks": frame.n, "contacts": len(f), "ppu": ppu,
            "wall_contacts": len(w), "median_rel_err_walls": float(np.median(wall_err)) if len(w) else None,
            "f_sigma": f_sigma, "fringes": a.fringes, "wall_s": wall,
            "median_rel_err_above_mean": float(np.median(err[big] / mag[big])),
