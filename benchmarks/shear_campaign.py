@@ -164,6 +164,16 @@ def _record_unlocked(n: int) -> None:
     os.replace(tmp, RECORDS)
 
 
+def replace_row(path: Path, row: dict, key) -> None:
+    """Write ``row`` into the JSON-lines file ``path`` (atomically) in place of the rows with the same ``key(row)``:
+    a rerun replaces its row (the side runs' records, docs/shear_walled.jsonl and docs/shear_photoelastic.jsonl)."""
+    rows = [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in [*(r for r in rows if key(r) != key(row)), row]))
+    tmp.replace(path)
+
+
 def commit_records(message: str, retries: int = 10) -> None:
     """git commit docs/shear.json, the report and its figures only (other changes are left alone), retried while
     another git process (the other campaign process, a fidelity queue) holds the index."""

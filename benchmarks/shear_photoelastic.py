@@ -15,7 +15,6 @@ the lowest k-bins.
 """
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -31,6 +30,7 @@ from jamstress import stress as st
 
 sys.path.insert(0, str(Path(__file__).parent))
 from photo_roundtrip import centre_delta_sigma  # noqa: E402
+from shear_campaign import replace_row  # noqa: E402
 
 JAMSTRESS = str(Path(sys.executable).parent / "jamstress")
 RECORDS = Path("docs/shear_photoelastic.jsonl")
@@ -90,12 +90,7 @@ def main(argv=None) -> int:
            "median_rel_err_above_mean": float(np.median(err[big] / mag[big])),
            "ok_fraction": float(np.mean(err <= 0.05 * (mag + 0.4 * mag.mean()))),
            "solved": got, "true": want}
-    RECORDS.parent.mkdir(parents=True, exist_ok=True)
-    rows = [json.loads(line) for line in RECORDS.read_text().splitlines()] if RECORDS.exists() else []
-    rows = [r for r in rows if (r["sheared"], r["frame"]) != (row["sheared"], row["frame"])]  # a rerun replaces
-    tmp = RECORDS.with_name(RECORDS.name + ".tmp")
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in [*rows, row]))
-    tmp.replace(RECORDS)
+    replace_row(RECORDS, row, key=lambda r: (r["sheared"], r["frame"]))
     print(f"{frame.n} disks, {len(f)} contacts, {len(w)} wall contacts "
           f"(median |ΔF|/|F| {row['median_rel_err_walls']}): median |ΔF|/|F| (|F| > mean) {row['median_rel_err_above_mean']:.4f}, "
           f"{100 * row['ok_fraction']:.1f} % within 0.05(|F| + 0.4<|F|>); wall {wall}")

@@ -27,7 +27,7 @@ from jamstress import scaling
 from jamstress.provenance import git_commit
 
 sys.path.insert(0, str(Path(__file__).parent))
-from shear_campaign import LOG_FIELDS, SHEAR  # noqa: E402
+from shear_campaign import LOG_FIELDS, SHEAR, replace_row  # noqa: E402
 
 RUNS = Path("runs/shear_walled")
 RECORDS = Path("docs/shear_walled.jsonl")
@@ -94,13 +94,7 @@ def main(argv=None) -> int:
            "shear_wall_s": s["wall_time_s"], "sheared_wall_contacts": len(sheared.packing.wall_contacts),
            "unconverged_cycles": s["unconverged_cycles"],
            "shear_log": {k: [bool(x) if k == "converged" else float(f"{x:.9g}") for x in log[k]] for k in LOG_FIELDS}}
-    same = ("n", "seed", "protocol", "max_strain")  # one row per run: a rerun replaces its row
-    key = (a.n, a.seed, a.protocol, a.max_strain)
-    rows = [json.loads(line) for line in RECORDS.read_text().splitlines()] if RECORDS.exists() else []
-    rows = [r for r in rows if tuple(r["shear"]["max_strain"] if k == "max_strain" else r[k] for k in same) != key]
-    tmp = RECORDS.with_name(RECORDS.name + ".tmp")
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in [*rows, row]))
-    tmp.replace(RECORDS)
+    replace_row(RECORDS, row, key=lambda r: (r["n"], r["seed"], r["protocol"], r["shear"]["max_strain"]))
     p, dev = np.asarray(log["pressure"]), np.asarray(log["deviatoric_stress"])
     print(f"{stem}: compressed in {c['wall_time_s']:.0f} s to φ {c['packing_fraction']:.4f} "
           f"(φ_J {row['jamming_packing_fraction']:.4f}), Z {c['z']:.2f}, {row['compression_wall_contacts']} wall "

@@ -19,6 +19,12 @@ SORTS = ("auto", "once", "off")
 RESORT_SPREAD = 2.0  # "auto": re-sort once the mean index distance of listed pairs doubled since the last sort
 
 
+def _nearer_wall(x: np.ndarray, length) -> np.ndarray:
+    """Frame coordinate (0 or ``length``) of the wall of one axis that the engine meets at coordinate ``x``: the
+    nearer one, the upper on a tie (``engine._walls_and_kick``)."""
+    return np.where(x < length - x, 0.0, length)
+
+
 def _check_wall_damping(model: HertzMindlin) -> None:
     if model.damping != "viscoelastic":
         raise fail("model.damping", model.damping, "walls follow fix wall/gran hertz/history: the viscoelastic "
@@ -159,10 +165,9 @@ class Simulation:
         rows = np.arange(len(w))
         axis = np.argmax(np.abs(packing.positions[w.i] - w.point), axis=1)  # an x wall's contact: offset along x
         x = packing.positions[w.i, axis]
-        nearer = np.where(x < frame[axis] - x, 0.0, frame[axis])  # the wall of that axis the engine meets
-        gap = np.minimum(x, frame[axis] - x)
+        nearer = _nearer_wall(x, frame[axis])
         kept = np.any(w.spring != 0.0, axis=1)
-        wrong = kept & ((w.point[rows, axis] != nearer) | (gap >= packing.radii[w.i] * (1.0 + 1e-12)))
+        wrong = kept & ((w.point[rows, axis] != nearer) | (np.abs(x - nearer) >= packing.radii[w.i] * (1.0 + 1e-12)))
         key = w.i * 2 + axis  # one history per disk and axis
         seen, count = np.unique(key[kept], return_counts=True)
         twice = kept & np.isin(key, seen[count > 1])
@@ -444,9 +449,8 @@ class Simulation:
         i, point, f, s = [], [], [], []
         for axis in (0, 1):
             touching = np.nonzero(np.any(force[:, axis] != 0.0, axis=1))[0]
-            lo, hi = 0.0, w.frame[axis]  # the nearer wall, as the engine chose it
             foot = pos[touching].copy()
-            foot[:, axis] = np.where(pos[touching, axis] - lo < hi - pos[touching, axis], lo, hi)
+            foot[:, axis] = _nearer_wall(pos[touching, axis], w.frame[axis])
             i.append(touching)
             point.append(foot)
             f.append(force[touching, axis])
