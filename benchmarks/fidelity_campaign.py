@@ -43,6 +43,7 @@ MODELS = {
     "mu1-e0.3": {"mu": 1.0, "damping": "coeff_restitution", "restitution": 0.3},
     "mu1-e0.1": {"mu": 1.0, "damping": "coeff_restitution", "restitution": 0.1},  # the e-scan at μ = 1
     "mu1-e0.7": {"mu": 1.0, "damping": "coeff_restitution", "restitution": 0.7},
+    "mu1-e0.9": {"mu": 1.0, "damping": "coeff_restitution", "restitution": 0.9},
     "mu0.5-e0.3": {"mu": 0.5, "damping": "coeff_restitution", "restitution": 0.3},
     "mu0.1-e0.3": {"mu": 0.1, "damping": "coeff_restitution", "restitution": 0.3},
     "mu0-e0.3": {"mu": 0.0, "damping": "coeff_restitution", "restitution": 0.3},
