@@ -114,6 +114,26 @@ def regime_costs(path) -> dict:
     return {name: {"cycles": int(m.sum()), "md_steps": int(steps[m].sum())} for name, m in zip(REGIMES, masks)}
 
 
+GAS_WINDOWS = (0.60, 0.70, 0.75, 0.80)  # φ at which the dilute phase is read, each over [φ, φ + 0.005)
+
+
+def gas_state(path) -> dict:
+    """The dilute phase of one sample: at each φ of GAS_WINDOWS, the median kinetic energy per disk and the mean Z
+    at the end of the cycles' relaxations (before a quench), from its log."""
+    from jamstress import Packing, read_compression_log
+
+    log = read_compression_log(path)
+    phi = np.asarray(log["packing_fraction"])
+    ke = np.asarray(log["kinetic_energy"]) / len(Packing.load(path).radii)
+    z = np.asarray(log["z"])
+    out = {}
+    for a in GAS_WINDOWS:
+        m = (phi >= a) & (phi < a + 0.005) & ~np.asarray(log["jammed"], dtype=bool)
+        if m.any():
+            out[f"{a:.2f}"] = {"kinetic_energy_per_disk": float(np.median(ke[m])), "z": float(z[m].mean())}
+    return out
+
+
 def record() -> None:
     """Every finished, not yet recorded sample into docs/fidelity.json, under a lock (queues share the file)."""
     import fcntl
@@ -142,11 +162,13 @@ def _record_unlocked() -> None:
                 index = int(path.stem.split("_")[1])
                 if str(index) in entry["samples"]:
                     entry["samples"][str(index)].setdefault("regimes", regime_costs(path))  # records of older runs
+                    entry["samples"][str(index)].setdefault("gas", gas_state(path))
                     continue
                 assert path == sample_paths(RUNS / cell, spec.protocol, index)["file"]
                 rec = scaling.sample_record(path, entry["analysis"])
                 rec["file"] = str(path)
                 rec["regimes"] = regime_costs(path)
+                rec["gas"] = gas_state(path)
                 entry["samples"][str(index)] = rec
                 print(f"recorded {entry_key}/{index:03d}: φ {rec['packing_fraction']:.5f} "
                       f"φ_J {rec['jamming_packing_fraction']} MD steps {rec['md_steps']:.3g}")
@@ -221,6 +243,89 @@ def _friction_effect(data: dict, n: int, families: dict) -> list:
             f"{SILBERT_PHI_J[1.0] - SILBERT_PHI_J[0.0]:+.3f} | |", *rows, ""]
 
 
+SCALING_RECORDS = Path("docs/scaling.json")
+# what one change of model, protocol or size does to φ_J and φ at P = 72: (lever, from, to), each a fidelity cell
+# "cell/protocol" or a scaling cell "scaling:cell/protocol" (docs/scaling.json, the same model as mu1-visco)
+LEVERS = (
+    ("μ 0 → 1, viscoelastic", "n200-paper-mu0-visco/frictional", "n200-paper-mu1-visco/frictional"),
+    ("μ 0 → 1, e 0.3", "n200-paper-mu0-e0.3/frictional", "n200-paper-mu1-e0.3/frictional"),
+    ("damping viscoelastic → e 0.3 (μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-e0.3/frictional"),
+    ("e 0.3 → 0.1 (μ 1)", "n200-paper-mu1-e0.3/frictional", "n200-paper-mu1-e0.1/frictional"),
+    ("e 0.3 → 0.7 (μ 1)", "n200-paper-mu1-e0.3/frictional", "n200-paper-mu1-e0.7/frictional"),
+    ("e 0.3 → 0.9 (μ 1)", "n200-paper-mu1-e0.3/frictional", "n200-paper-mu1-e0.9/frictional"),
+    ("quench until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
+     "n200-paper-mu1-visco-quench/frictional"),
+    ("viscous damping 10 until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
+     "n200-paper-mu1-visco-vd10/frictional"),
+    ("γ_t 0 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-gt0/frictional"),
+    ("k_n 2e5 → 2e4 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-kn2e4/frictional"),
+    ("N 200 → 400 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "scaling:n400-paper/frictional"),
+    ("rung paper → strain step 1e-4, force tol 1e-6 (N 400)", "scaling:n400-paper/frictional",
+     "scaling:n400-r1e-4/frictional"),
+    ("rung paper → quick, 3e-4, capped (N 400)", "scaling:n400-paper/frictional", "scaling:n400-r3e-4/frictional"),
+    ("friction on → off until jamming (paper rung, N 400)", "scaling:n400-paper/frictional",
+     "scaling:n400-paper/frictionless-until-jamming"),
+)
+
+
+def _cell_samples(key: str, data: dict, scaling_data: dict) -> list:
+    """The per-sample records of a fidelity cell "cell/protocol" or a scaling cell "scaling:cell/protocol"."""
+    if key.startswith("scaling:"):
+        return list(scaling_data.get(key.removeprefix("scaling:"), {}).get("samples", []))
+    return list(data["cells"].get(key, {}).get("samples", {}).values())
+
+
+def _difference(a: list, b: list, field: str) -> str:
+    """mean(b) − mean(a) of a per-sample field, ± the combined standard error where both have ≥ 2 samples."""
+    a = [r[field] for r in a if r.get(field) is not None]
+    b = [r[field] for r in b if r.get(field) is not None]
+    if not a or not b:
+        return "—"
+    d = np.mean(b) - np.mean(a)
+    if len(a) > 1 and len(b) > 1:
+        err = np.hypot(np.std(a, ddof=1) / np.sqrt(len(a)), np.std(b, ddof=1) / np.sqrt(len(b)))
+        return f"{d:+.4f} ± {err:.4f}"
+    return f"{d:+.4f}"
+
+
+def _levers(data: dict) -> list:
+    """Lines of the table of what moves φ (LEVERS), for the levers whose two cells both have samples."""
+    scaling_data = json.loads(SCALING_RECORDS.read_text())["entries"] if SCALING_RECORDS.exists() else {}
+    rows = []
+    for name, base, changed in LEVERS:
+        a, b = _cell_samples(base, data, scaling_data), _cell_samples(changed, data, scaling_data)
+        if a and b:
+            rows.append(f"| {name} | {_difference(a, b, 'jamming_packing_fraction')} | "
+                        f"{_difference(a, b, 'packing_fraction')} | {len(a)} + {len(b)} |")
+    if not rows:
+        return []
+    return ["", "## What moves φ", "",
+            "One change at a time, against the cell it changes (paper rung unless named; frictional protocol unless "
+            "named). Δ = mean of the changed cell − mean of the base; ± the combined standard error where both have "
+            "≥ 2 samples. The scaling cells (docs/scaling.json) have the viscoelastic γ_n 5e4, μ 1 model.", "",
+            "| change | Δφ_J | Δφ at P = 72 | samples (base + changed) |", "|---|---|---|---|", *rows]
+
+
+def _dilute_phase(entries: list) -> list:
+    """Lines of the table of the dilute phase (``gas`` of the records): KE per disk and Z at each φ of GAS_WINDOWS."""
+    rows = [(e, r) for e in entries for r in e["samples"].values() if r.get("gas")]
+    if not rows:
+        return []
+    head = " | ".join(f"φ {a:.2f}: KE/N, Z" for a in GAS_WINDOWS)
+    lines = ["", "## The dilute phase", "",
+             "At the end of each cycle's relaxation (before a quench), median kinetic energy per disk and mean Z over "
+             "the cycles with φ in [φ, φ + 0.005), below jamming. The relaxation stops once every |F|, |τ| < 1e-7, "
+             "so in a gas it stops when the last collision ends, and the kinetic energy it leaves is carried on.", "",
+             f"| cell | sample | φ_J | {head} |", "|" + "---|" * (3 + len(GAS_WINDOWS))]
+    for e, r in rows:
+        cells = [f"{g['kinetic_energy_per_disk']:.2g}, {g['z']:.3f}" if (g := r["gas"].get(f"{a:.2f}")) else "—"
+                 for a in GAS_WINDOWS]
+        phi_j = r["jamming_packing_fraction"]
+        lines.append(f"| {e['cell']}/{e['protocol']} | {r['index']:03d} | "
+                     f"{'—' if phi_j is None else f'{phi_j:.4f}'} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def report() -> Path:
     """docs/fidelity.md: φ_J(μ) on the paper's rung for both damping families beside Silbert's values, and the
     cost of a sample, from docs/fidelity.json alone."""
@@ -260,6 +365,8 @@ def report() -> Path:
     if not any(line.startswith("## N = ") for line in lines):
         lines.append("No sample recorded yet.")
     entries = sorted(data["cells"].values(), key=lambda e: (e["n"], e["cell"], e["protocol"]))
+    lines += _levers(data)
+    lines += _dilute_phase(entries)
     costed = [(e, r) for e in entries for r in e["samples"].values() if "regimes" in r]
     if costed:
         lines += ["", "## Where a sample's MD steps go", "",

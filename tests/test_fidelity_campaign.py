@@ -1,0 +1,56 @@
+"""benchmarks/fidelity_campaign.py: its levers name real cells, its differences and dilute-phase summary are right."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import jamstress as js
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "fidelity_campaign.py"
+
+
+@pytest.fixture(scope="module")
+def campaign():
+    spec = importlib.util.spec_from_file_location("fidelity_campaign", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_lever_names_a_cell_and_a_protocol(campaign):
+    for name, *keys in campaign.LEVERS:
+        for key in keys:
+            cell, protocol = key.removeprefix("scaling:").split("/")
+            assert protocol in js.scaling.PROTOCOL_NAMES, (name, key)
+            if not key.startswith("scaling:"):
+                assert cell in campaign.CELLS, (name, key)
+
+
+def test_difference_is_the_change_of_the_means_with_the_combined_standard_error(campaign):
+    a = [{"phi": 0.80}, {"phi": 0.82}]
+    b = [{"phi": 0.83}, {"phi": 0.85}, {"phi": 0.84}]
+    err = np.hypot(np.std([0.80, 0.82], ddof=1) / np.sqrt(2), np.std([0.83, 0.85, 0.84], ddof=1) / np.sqrt(3))
+    assert campaign._difference(a, b, "phi") == f"{0.84 - 0.81:+.4f} ± {err:.4f}"
+    assert campaign._difference(a[:1], b, "phi") == f"{0.84 - 0.80:+.4f}"  # one sample: no error
+    assert campaign._difference(a, [{"phi": None}], "phi") == "—"  # a sample that never jammed
+
+
+def test_gas_state_reads_the_log_below_jamming(campaign, tmp_path):
+    start = js.Packing.random(n=48, packing_fraction=0.55, seed=2)
+    res = js.compress(start, js.HertzMindlin(), "frictional", strain_step=2e-3, target_pressure=2.0)
+    path = res.save(tmp_path / "c.h5")
+    gas = campaign.gas_state(path)
+    log = js.read_compression_log(path)
+    phi = np.asarray(log["packing_fraction"])
+    unjammed = ~np.asarray(log["jammed"], dtype=bool)
+    for a in campaign.GAS_WINDOWS:
+        m = (phi >= a) & (phi < a + 0.005) & unjammed
+        if not m.any():
+            assert f"{a:.2f}" not in gas
+            continue
+        row = gas[f"{a:.2f}"]
+        assert row["kinetic_energy_per_disk"] == pytest.approx(np.median(np.asarray(log["kinetic_energy"])[m]) / 48)
+        assert row["z"] == pytest.approx(np.mean(np.asarray(log["z"])[m]))
+    assert gas, "the run crosses at least one window below jamming"
