@@ -24,6 +24,7 @@ MODELS = {
     "coeff_restitution, e 0.1": js.HertzMindlin(damping="coeff_restitution", restitution=0.1, mu=0.0),
     "coeff_restitution, e 0.3": js.HertzMindlin(damping="coeff_restitution", restitution=0.3, mu=0.0),
     "coeff_restitution, e 0.7": js.HertzMindlin(damping="coeff_restitution", restitution=0.7, mu=0.0),
+    "coeff_restitution, e 0.9": js.HertzMindlin(damping="coeff_restitution", restitution=0.9, mu=0.0),
 }
 RADIUS = 0.35
 DT = 1e-4
