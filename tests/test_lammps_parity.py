@@ -55,6 +55,7 @@ def test_trajectory_matches_lammps_step_by_step(case):
     sim = js.Simulation(p, model, dt=DT, skin=0.1, check_dt=False)
     worst = {k: 0.0 for k in ("positions", "velocities", "omegas", "forces", "torques")}
     early = dict(worst)
+    scale = {name: np.abs(ref[name]).max() for name in worst}  # of the whole trajectory, once
     contact_sets = set()
     sliding_steps = 0
     for s in range(N_STEPS + 1):
@@ -67,7 +68,7 @@ def test_trajectory_matches_lammps_step_by_step(case):
             if name == "positions":
                 err = np.abs(naive.min_image(value - want, sim.box)).max() / max(sim.box)
             else:
-                err = _relative(value, want, np.abs(ref[name]).max())
+                err = _relative(value, want, scale[name])
             worst[name] = max(worst[name], err)
             if s <= FIRST_STEPS:
                 early[name] = max(early[name], err)
@@ -113,14 +114,15 @@ def _walled_run(mu: float, n_steps: int):
                                    pair_commands=model.lammps_pair_commands(), dt=DT, n_steps=n_steps, every=1,
                                    skin=0.1, boundary="f f p", extra_commands=model.lammps_wall_commands(planes))
     sim = js.Simulation(walled.replace(masses=ref["masses"], inertia=None), model, dt=DT, skin=0.1, check_dt=False)
+    scale = {name: np.abs(ref[name]).max() for name in ("forces", "torques")}  # of the whole trajectory, once
     for s in range(n_steps + 1):
         if s:
             sim.run(1)
         got = np.empty_like(engine_positions)
         got[sim.engine_order] = sim.engine_state.pos
         errors = {"positions": np.abs(got - ref["positions"][s]).max() / max(box),
-                  "forces": _relative(sim.forces, ref["forces"][s], np.abs(ref["forces"]).max()),
-                  "torques": _relative(sim.torques, ref["torques"][s], np.abs(ref["torques"]).max())}
+                  "forces": _relative(sim.forces, ref["forces"][s], scale["forces"]),
+                  "torques": _relative(sim.torques, ref["torques"][s], scale["torques"])}
         yield s, sim, errors
 
 
