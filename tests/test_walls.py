@@ -144,7 +144,7 @@ def test_compressing_inside_walls_balances_every_disk_against_pairs_and_walls(tm
 
 def test_shearing_inside_walls_keeps_the_area_and_loads_the_compressed_axis(tmp_path):
     start = _compressed_in_walls().packing
-    result = js.shear(start, MODEL, strain_step=1e-3, max_strain=0.01)
+    result = js.shear(start, MODEL, strain_step=1e-3, max_strain=0.01, force_tol=1e-5)
     log = result.log
     assert not result.packing.periodic and len(result.packing.wall_contacts) > 5
     assert math.isclose(result.packing.area, start.area, rel_tol=1e-12)
@@ -153,7 +153,7 @@ def test_shearing_inside_walls_keeps_the_area_and_loads_the_compressed_axis(tmp_
     assert np.all(np.asarray(log["energy_drop"]) >= -1e-9)
     # a kill and resume of a walled shear: the checkpoint keeps the walls' springs and planes
     ckpt = tmp_path / "walled.ckpt.h5"
-    settings = js.ShearSettings(strain_step=1e-3, max_strain=0.01)
+    settings = js.ShearSettings(strain_step=1e-3, max_strain=0.01, force_tol=1e-5)
     assert js.Shearer(start, MODEL, settings, checkpoint=ckpt).run(stop_after_cycles=4) is None
     resumed = js.resume_shear(ckpt)
     assert np.array_equal(resumed.packing.positions, result.packing.positions)
@@ -214,13 +214,13 @@ def test_the_command_line_compresses_inside_walls_and_shears_by_them(tmp_path):
     runner = CliRunner()
     packed, sheared = tmp_path / "frame.h5", tmp_path / "sheared.h5"
     done = runner.invoke(app, ["compress", "--walls", "--n", "48", "--phi0", "0.5", "--strain-step", "2e-3",
-                               "--target-pressure", "2", "--mu", "0.5", "--out", str(packed), "--quiet"])
+                               "--target-pressure", "2", "--mu", "0.5", "--force-tol", "1e-5", "--out", str(packed), "--quiet"])
     assert done.exit_code == 0, done.output
     frame = js.Packing.load(packed)
     assert not frame.periodic and len(frame.wall_contacts) > 0
     assert abs(frame.metadata["compression"]["pressure"] - 2.0) <= 0.02
     done = runner.invoke(app, ["shear", str(packed), "--max-strain", "0.0039", "--strain-step", "1e-3",
-                               "--out", str(sheared), "--quiet"])
+                               "--force-tol", "1e-5", "--out", str(sheared), "--quiet"])
     assert done.exit_code == 0, done.output
     after = js.Packing.load(sheared)
     assert not after.periodic and math.isclose(after.area, frame.area, rel_tol=1e-12)
@@ -233,7 +233,7 @@ def test_the_command_line_compresses_inside_walls_and_shears_by_them(tmp_path):
                                "--out", str(tmp_path / "bare_sheared.h5")])
     assert done.exit_code != 0 and "holds no model: give one with --model" in done.output
     done = runner.invoke(app, ["shear", str(bare), "--max-strain", "0.0019", "--strain-step", "1e-3", "--quiet",
-                               "--model", str(toml), "--out", str(tmp_path / "bare_sheared.h5")])
+                               "--force-tol", "1e-5", "--model", str(toml), "--out", str(tmp_path / "bare_sheared.h5")])
     assert done.exit_code == 0, done.output
     assert js.HertzMindlin.from_dict(load_model(tmp_path / "bare_sheared.h5")).mu == 0.5
     refused = runner.invoke(app, ["compress", "--walls", "--n", "48", "--backend", "lammps", "--quiet",
