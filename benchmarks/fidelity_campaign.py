@@ -327,8 +327,9 @@ def _dilute_phase(entries: list) -> list:
 
 
 def report() -> Path:
-    """docs/fidelity.md: φ_J(μ) on the paper's rung for both damping families beside Silbert's values, and the
-    cost of a sample, from docs/fidelity.json alone."""
+    """docs/fidelity.md: φ_J(μ) on the paper's rung for both damping families beside Silbert's values, what moves
+    φ, the dilute phase and the cost of a sample, from the records alone (docs/fidelity.json, and docs/scaling.json
+    for the levers that compare with its cells)."""
     data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"cells": {}}
     families = {"visco": "viscoelastic, γ_n 5e4", "e0.3": "coeff_restitution, e 0.3",
                 "visco-quench": "viscoelastic, quenched until jamming"}
