@@ -61,7 +61,7 @@ VARIANTS = {"": {}, "-vd10": {"viscous_damping": 10.0, "viscous_damping_until_ja
 CELLS = {f"n{n}-{rung}-{name}{suffix}": {"n": n, "rung": rung, "model": model, "compress": variant}
          for n in (200, 400) for rung in ("paper",) for name, model in MODELS.items()
          for suffix, variant in VARIANTS.items()
-         if suffix != "-vd10" or name.startswith("mu1-")}
+         if suffix != "-vd10" or name.startswith("mu1-") or name == "mu0-visco"}
 
 
 def specs(cell: str, samples: int, protocols=scaling.PROTOCOL_NAMES) -> list:
@@ -256,6 +256,8 @@ LEVERS = (
     ("quench until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
      "n200-paper-mu1-visco-quench/frictional"),
     ("viscous damping 10 until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
+     "n200-paper-mu1-visco-vd10/frictional"),
+    ("μ 0 → 1 under viscous damping 10 until jamming", "n200-paper-mu0-visco-vd10/frictional",
      "n200-paper-mu1-visco-vd10/frictional"),
     ("γ_t 0 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-gt0/frictional"),
     ("k_n 2e5 → 2e4 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-kn2e4/frictional"),
