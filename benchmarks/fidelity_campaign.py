@@ -10,6 +10,7 @@ contributions), into ``docs/fidelity.json`` under its cell, with the cell's full
     python benchmarks/fidelity_campaign.py record            # every finished sample of every cell
     python benchmarks/fidelity_campaign.py queue n200-paper-mu0.5-e0.3 n200-paper-mu0.1-e0.3 --protocol frictional \
         --samples 1 --commit                                  # cells one after another, recorded and committed
+    python benchmarks/fidelity_campaign.py work --commit     # the PLAN in order; one per core, on any machine
     python benchmarks/fidelity_campaign.py report            # docs/fidelity.md from the records alone
     python benchmarks/fidelity_campaign.py list              # the cells and their commands
 
@@ -19,6 +20,8 @@ Run it below interactive work, as README's scaling section says (setsid + autogr
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import json
 
 import numpy as np
@@ -98,6 +101,65 @@ def run(cell: str, samples: int, protocol: str | None) -> None:
     run_ensembles(specs(cell, samples, protocols), RUNS / cell, workers=1, progress=throttled, skip=recorded(cell))
 
 
+# the campaign's order of work (issue 30): (cell, protocol, samples), first things first; `work` takes it in order
+PLAN = (
+    ("n200-paper-mu1-visco-vd10", "frictional", 1),  # the colder, overdamped dilute phase: clusters persist
+    ("n200-paper-mu1-visco", "frictional", 2),  # item 3's errors, from μ 1 and μ 0 of both families on
+    ("n200-paper-mu1-e0.9", "frictional", 1),
+    ("n200-paper-mu0-visco", "frictional", 2),
+    ("n200-paper-mu1-e0.3", "frictional", 2),
+    ("n200-paper-mu0-e0.3", "frictional", 2),
+    ("n200-paper-mu0.5-visco", "frictional", 2),
+    ("n200-paper-mu0.1-visco", "frictional", 2),
+    ("n200-paper-mu0.5-e0.3", "frictional", 2),
+    ("n200-paper-mu0.1-e0.3", "frictional", 2),
+    ("n200-paper-mu0-visco-vd10", "frictional", 1),
+    ("n200-paper-mu1-e0.7", "frictional", 2),
+    ("n200-paper-mu1-visco-quench", "frictional", 2),
+    ("n200-paper-mu1-visco-gt0", "frictional", 1),
+    ("n200-paper-mu1-visco-kn2e4", "frictional", 1),
+)
+
+
+@contextlib.contextmanager
+def _claim(cell: str):
+    """Yields True while this process holds the cell (a flock on runs/fidelity/.<cell>.claim, and none of its samples
+    held by another process, a `run` or `queue` for instance); False if another holds it."""
+    RUNS.mkdir(parents=True, exist_ok=True)
+    with open(RUNS / f".{cell}.claim", "w") as claim:
+        try:
+            fcntl.flock(claim, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        for lock_path in (RUNS / cell).glob("*/sample_*.lock"):
+            with open(lock_path) as probe:
+                try:
+                    fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    yield False
+                    return
+        yield True
+
+
+def work(commit: bool) -> None:
+    """Run the PLAN's cells in order, skipping those recorded in full and those another process holds; each
+    finished cell is recorded and reported (and committed). One `work` per core shares the plan, on any machine."""
+    for cell, protocol, samples in PLAN:
+        if {(protocol, i) for i in range(samples)} <= recorded(cell):
+            continue
+        with _claim(cell) as mine:
+            if not mine:
+                print(f"{cell}: held by another process, next", flush=True)
+                continue
+            print(f"{cell} {protocol}: {samples} samples", flush=True)
+            run(cell, samples, protocol)
+            record()
+            report()
+            if commit:
+                commit_records(f"docs/fidelity.json: record {cell} ({protocol})")
+
+
 REGIMES = ("gas (φ < 0.75)", "dense gas (φ < φ_J − 0.01)", "fragile (the last 0.01 before jamming)", "jammed")
 
 
@@ -136,8 +198,6 @@ def gas_state(path) -> dict:
 
 def record() -> None:
     """Every finished, not yet recorded sample into docs/fidelity.json, under a lock (queues share the file)."""
-    import fcntl
-
     with open(RECORDS.with_name(f".{RECORDS.name}.lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         _record_unlocked()
@@ -426,6 +486,8 @@ def main(argv=None) -> int:
     q.add_argument("--samples", type=int, default=2)
     q.add_argument("--protocol", choices=scaling.PROTOCOL_NAMES)
     q.add_argument("--commit", action="store_true", help="git-commit docs/fidelity.json after every cell")
+    w = sub.add_parser("work", help="the PLAN's cells in order, sharing them with other `work` processes")
+    w.add_argument("--commit", action="store_true", help="git-commit docs/fidelity.json after every cell")
     sub.add_parser("record")
     sub.add_parser("report")
     sub.add_parser("list")
@@ -439,6 +501,8 @@ def main(argv=None) -> int:
             report()
             if a.commit:
                 commit_records(f"docs/fidelity.json: record {cell}" + (f" ({a.protocol})" if a.protocol else ""))
+    elif a.what == "work":
+        work(a.commit)
     elif a.what == "report":
         print(report())
     elif a.what == "record":

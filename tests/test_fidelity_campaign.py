@@ -54,3 +54,29 @@ def test_gas_state_reads_the_log_below_jamming(campaign, tmp_path):
         assert row["kinetic_energy_per_disk"] == pytest.approx(np.median(np.asarray(log["kinetic_energy"])[m]) / 48)
         assert row["z"] == pytest.approx(np.mean(np.asarray(log["z"])[m]))
     assert gas, "the run crosses at least one window below jamming"
+
+
+def test_a_cell_is_claimed_by_one_process_and_never_while_another_runs_its_samples(campaign, tmp_path, monkeypatch):
+    import fcntl
+
+    monkeypatch.setattr(campaign, "RUNS", tmp_path)
+    cell = "n200-paper-mu1-visco"
+    with campaign._claim(cell) as first:
+        with campaign._claim(cell) as second:  # another open file: flock refuses it as it would another process
+            assert first and not second
+    with campaign._claim(cell) as again:
+        assert again  # released
+    lock = tmp_path / cell / "frictional" / "sample_001.lock"
+    lock.parent.mkdir(parents=True)
+    with open(lock, "w") as held:  # a `queue` or `run` of this cell, running sample 1
+        fcntl.flock(held, fcntl.LOCK_EX)
+        with campaign._claim(cell) as mine:
+            assert not mine
+    with campaign._claim(cell) as mine:
+        assert mine
+
+
+def test_the_plan_names_cells_and_protocols(campaign):
+    for cell, protocol, samples in campaign.PLAN:
+        assert cell in campaign.CELLS and protocol in js.scaling.PROTOCOL_NAMES and samples >= 1
+    assert len({(c, p) for c, p, _ in campaign.PLAN}) == len(campaign.PLAN)
