@@ -196,6 +196,20 @@ def gas_state(path) -> dict:
     return out
 
 
+def jamming_state(path) -> dict:
+    """The first jammed state of one sample's log: Z (non-rattlers), the rattler and sliding fractions; {} if it
+    never jammed."""
+    from jamstress import read_compression_log
+
+    log = read_compression_log(path)
+    jammed = np.asarray(log["jammed"], dtype=bool)
+    if not jammed.any():
+        return {}
+    first = int(np.argmax(jammed))
+    return {name: float(np.asarray(log[name])[first]) for name in ("z_mechanical", "rattler_fraction",
+                                                                    "sliding_fraction", "pressure")}
+
+
 def record() -> None:
     """Every finished, not yet recorded sample into docs/fidelity.json, under a lock (queues share the file)."""
     with open(RECORDS.with_name(f".{RECORDS.name}.lock"), "w") as lock:
@@ -223,12 +237,14 @@ def _record_unlocked() -> None:
                 if str(index) in entry["samples"]:
                     entry["samples"][str(index)].setdefault("regimes", regime_costs(path))  # records of older runs
                     entry["samples"][str(index)].setdefault("gas", gas_state(path))
+                    entry["samples"][str(index)].setdefault("at_jamming", jamming_state(path))
                     continue
                 assert path == sample_paths(RUNS / cell, spec.protocol, index)["file"]
                 rec = scaling.sample_record(path, entry["analysis"])
                 rec["file"] = str(path)
                 rec["regimes"] = regime_costs(path)
                 rec["gas"] = gas_state(path)
+                rec["at_jamming"] = jamming_state(path)
                 entry["samples"][str(index)] = rec
                 print(f"recorded {entry_key}/{index:03d}: φ {rec['packing_fraction']:.5f} "
                       f"φ_J {rec['jamming_packing_fraction']} MD steps {rec['md_steps']:.3g}")
@@ -444,15 +460,18 @@ def report() -> Path:
         lines += ["", "## Every scanned cell", "",
                   "The calibration targets on this rung: φ = 0.819 (frictional) and 0.846 (friction off until jamming) "
                   "at P = 72 (the paper).", "",
-                  "| cell | protocol | model | protocol change | φ_J | φ at P = 72 | Z | MD steps | wall min |",
-                  "|" + "---|" * 9]
+                  "Z: non-rattlers, at P = 72 and at the first jammed state (where recorded).", "",
+                  "| cell | protocol | model | protocol change | φ_J | φ at P = 72 | Z | Z at φ_J | MD steps | wall min |",
+                  "|" + "---|" * 10]
         for e in entries:
             rec = list(e["samples"].values())
             change = {k: v for k, v in e["compress"].items() if k in ("viscous_damping", "viscous_damping_until_jamming",
                                                                       "quench_until_jamming") and v}
             lines.append(f"| {e['cell']} | {e['protocol']} | {json.dumps(e['model'])} | {json.dumps(change) if change else '—'} "
                          f"| {_mean_err([r['jamming_packing_fraction'] for r in rec])} "
-                         f"| {_mean_err([r['packing_fraction'] for r in rec])} | {_mean_err([r['z'] for r in rec])} "
+                         f"| {_mean_err([r['packing_fraction'] for r in rec])} "
+                         f"| {_mean_err([r['z_mechanical'] for r in rec])} "
+                         f"| {_mean_err([r.get('at_jamming', {}).get('z_mechanical') for r in rec])} "
                          f"| {np.mean([r['md_steps'] for r in rec]):.3g} | {np.mean([r['wall_time_s'] for r in rec]) / 60:.0f} |")
     REPORT.write_text("\n".join(lines) + "\n")
     return REPORT

@@ -37,7 +37,7 @@ def test_difference_is_the_change_of_the_means_with_the_combined_standard_error(
     assert campaign._difference(a, [{"phi": None}], "phi") == "—"  # a sample that never jammed
 
 
-def test_gas_state_reads_the_log_below_jamming(campaign, tmp_path):
+def test_the_dilute_phase_and_the_jamming_state_are_read_from_the_log(campaign, tmp_path):
     start = js.Packing.random(n=48, packing_fraction=0.55, seed=2)
     res = js.compress(start, js.HertzMindlin(), "frictional", strain_step=2e-3, target_pressure=2.0)
     path = res.save(tmp_path / "c.h5")
@@ -54,6 +54,12 @@ def test_gas_state_reads_the_log_below_jamming(campaign, tmp_path):
         assert row["kinetic_energy_per_disk"] == pytest.approx(np.median(np.asarray(log["kinetic_energy"])[m]) / 48)
         assert row["z"] == pytest.approx(np.mean(np.asarray(log["z"])[m]))
     assert gas, "the run crosses at least one window below jamming"
+    first = int(np.argmax(~unjammed))
+    assert not unjammed[first] and unjammed[:first].all()
+    at_jamming = campaign.jamming_state(path)
+    for name in ("z_mechanical", "rattler_fraction", "sliding_fraction", "pressure"):
+        assert at_jamming[name] == np.asarray(log[name])[first]
+    assert at_jamming["pressure"] > 1e-4  # the jamming rule: the first relaxed state with P > 1e-4
 
 
 def test_a_cell_is_claimed_by_one_process_and_never_while_another_runs_its_samples(campaign, tmp_path, monkeypatch):
