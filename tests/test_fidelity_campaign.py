@@ -1,4 +1,5 @@
-"""benchmarks/fidelity_campaign.py: its levers name real cells, its differences and dilute-phase summary are right."""
+"""benchmarks/fidelity_campaign.py: its levers and plan name real cells, its summaries of a log are right, and a cell
+is claimed by one process at a time."""
 
 import importlib.util
 from pathlib import Path
