@@ -50,6 +50,8 @@ MODELS = {
     "mu0.5-e0.3": {"mu": 0.5, "damping": "coeff_restitution", "restitution": 0.3},
     "mu0.1-e0.3": {"mu": 0.1, "damping": "coeff_restitution", "restitution": 0.3},
     "mu0-e0.3": {"mu": 0.0, "damping": "coeff_restitution", "restitution": 0.3},
+    "mu10-visco": {"mu": 10.0, "gamma_n": 5e4},  # Silbert's last row (0.767), if it is cheap
+    "mu10-e0.3": {"mu": 10.0, "damping": "coeff_restitution", "restitution": 0.3},
     # the rest of item 4's scan at μ = 1: no tangential damping (γ_t = 0), and a 10× softer normal spring (the depth
     # P/k_n at P = 72 grows ~4.6×; dt 1e-4 stays below the stability bound, which grows as k_n^−1/2)
     "mu1-visco-gt0": {"mu": 1.0, "gamma_n": 5e4, "tangential_damping": False},
@@ -118,6 +120,8 @@ PLAN = (
     ("n200-paper-mu1-visco-quench", "frictional", 2),
     ("n200-paper-mu1-visco-gt0", "frictional", 1),
     ("n200-paper-mu1-visco-kn2e4", "frictional", 1),
+    ("n200-paper-mu10-visco", "frictional", 1),
+    ("n200-paper-mu10-e0.3", "frictional", 1),
 )
 
 
@@ -419,7 +423,7 @@ def report() -> Path:
              "the per-sample records in `docs/fidelity.json` (`python benchmarks/fidelity_campaign.py report`).", ""]
     for n in sorted({c["n"] for c in CELLS.values()}):
         rows = []
-        for mu in (0.0, 0.1, 0.5, 1.0):
+        for mu in (0.0, 0.1, 0.5, 1.0, 10.0):
             cells = {fam: f"n{n}-paper-mu{mu:g}-{fam}" for fam in families}
             rec = {fam: list(data["cells"].get(f"{cell}/frictional", {}).get("samples", {}).values())
                    for fam, cell in cells.items()}
