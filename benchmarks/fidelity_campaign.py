@@ -108,6 +108,7 @@ PLAN = (
     ("n200-paper-mu1-visco-vd10", "frictional", 1),  # the colder, overdamped dilute phase: clusters persist
     ("n200-paper-mu1-visco", "frictional", 2),  # item 3's errors, from μ 1 and μ 0 of both families on
     ("n200-paper-mu1-e0.9", "frictional", 1),
+    ("n200-paper-mu0-visco-vd10", "frictional", 1),  # vd10 at μ 0, its control: do the clusters need friction?
     ("n200-paper-mu0-visco", "frictional", 2),
     ("n200-paper-mu1-e0.3", "frictional", 2),
     ("n200-paper-mu0-e0.3", "frictional", 2),
@@ -115,7 +116,7 @@ PLAN = (
     ("n200-paper-mu0.1-visco", "frictional", 2),
     ("n200-paper-mu0.5-e0.3", "frictional", 2),
     ("n200-paper-mu0.1-e0.3", "frictional", 2),
-    ("n200-paper-mu0-visco-vd10", "frictional", 1),
+    ("n200-paper-mu1-visco-vd10", "frictional", 2),
     ("n200-paper-mu1-e0.7", "frictional", 2),
     ("n200-paper-mu1-visco-quench", "frictional", 2),
     ("n200-paper-mu1-visco-gt0", "frictional", 1),

@@ -86,4 +86,7 @@ def test_a_cell_is_claimed_by_one_process_and_never_while_another_runs_its_sampl
 def test_the_plan_names_cells_and_protocols(campaign):
     for cell, protocol, samples in campaign.PLAN:
         assert cell in campaign.CELLS and protocol in js.scaling.PROTOCOL_NAMES and samples >= 1
-    assert len({(c, p) for c, p, _ in campaign.PLAN}) == len(campaign.PLAN)
+    asked = {}
+    for cell, protocol, samples in campaign.PLAN:  # a cell comes back only to ask for more samples
+        assert samples > asked.get((cell, protocol), 0), (cell, protocol)
+        asked[(cell, protocol)] = samples
