@@ -232,6 +232,11 @@ def test_the_command_line_compresses_inside_walls_and_shears_by_them(tmp_path):
     done = runner.invoke(app, ["shear", str(bare), "--max-strain", "0.0019", "--strain-step", "1e-3", "--quiet",
                                "--out", str(tmp_path / "bare_sheared.h5")])
     assert done.exit_code != 0 and "holds no model: give one with --model" in done.output
+    no_table = tmp_path / "no_model.toml"
+    no_table.write_text('out = "x.h5"\n')
+    done = runner.invoke(app, ["shear", str(bare), "--quiet", "--model", str(no_table),
+                               "--out", str(tmp_path / "bare_sheared.h5")])
+    assert done.exit_code != 0 and "has no [model] table" in done.output
     done = runner.invoke(app, ["shear", str(bare), "--max-strain", "0.0019", "--strain-step", "1e-3", "--quiet",
                                "--force-tol", "1e-5", "--model", str(toml), "--out", str(tmp_path / "bare_sheared.h5")])
     assert done.exit_code == 0, done.output

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-import tomllib
 import warnings
 from collections import deque
 from functools import wraps
@@ -245,7 +244,7 @@ def shear(
                 start = Packing.load(packing)
                 if model_file is not None:
                     cfg = load_run_config(model_file)  # a missing or bad file: one line that names it
-                    if "model" not in tomllib.loads(model_file.read_text()):
+                    if "model" not in cfg.model_fields_set:
                         raise fail("model", str(model_file), "has no [model] table")
                     model = cfg.model.build().to_dict()
                 else:
