@@ -168,15 +168,21 @@ def work(commit: bool) -> None:
 REGIMES = ("gas (φ < 0.75)", "dense gas (φ < φ_J − 0.01)", "fragile (the last 0.01 before jamming)", "jammed")
 
 
-def regime_costs(path) -> dict:
-    """Cycles and MD steps of one sample by regime of its log (REGIMES), for the cost table."""
+def log_summaries(path) -> dict:
+    """What a sample's record keeps of its compression log, the log and the packing read once: ``regimes``
+    (_regime_costs), ``gas`` (_gas_state) and ``at_jamming`` (_jamming_state)."""
     from jamstress import Packing, read_compression_log
 
-    log = read_compression_log(path)
-    phi = np.asarray(log["packing_fraction"])
-    steps = np.asarray(log["md_steps"], dtype=np.int64)
-    jammed = np.asarray(log["jammed"], dtype=bool)
-    phi_j = (Packing.load(path).metadata["compression"].get("jamming") or {}).get("packing_fraction", np.inf)
+    log = {k: np.asarray(v) for k, v in read_compression_log(path).items()}
+    packing = Packing.load(path)
+    phi_j = (packing.metadata["compression"].get("jamming") or {}).get("packing_fraction", np.inf)
+    return {"regimes": _regime_costs(log, phi_j), "gas": _gas_state(log, len(packing.radii)),
+            "at_jamming": _jamming_state(log)}
+
+
+def _regime_costs(log: dict, phi_j: float) -> dict:
+    """Cycles and MD steps of one sample by regime of its log (REGIMES), for the cost table."""
+    phi, steps, jammed = log["packing_fraction"], log["md_steps"].astype(np.int64), log["jammed"].astype(bool)
     masks = (phi < 0.75, (phi >= 0.75) & (phi < phi_j - 0.01) & ~jammed, (phi >= phi_j - 0.01) & ~jammed, jammed)
     return {name: {"cycles": int(m.sum()), "md_steps": int(steps[m].sum())} for name, m in zip(REGIMES, masks)}
 
@@ -184,35 +190,27 @@ def regime_costs(path) -> dict:
 GAS_WINDOWS = (0.60, 0.70, 0.75, 0.80)  # φ at which the dilute phase is read, each over [φ, φ + 0.005)
 
 
-def gas_state(path) -> dict:
+def _gas_state(log: dict, n: int) -> dict:
     """The dilute phase of one sample: at each φ of GAS_WINDOWS, the median kinetic energy per disk and the mean Z
-    at the end of the cycles' relaxations (before a quench), from its log."""
-    from jamstress import Packing, read_compression_log
-
-    log = read_compression_log(path)
-    phi = np.asarray(log["packing_fraction"])
-    ke = np.asarray(log["kinetic_energy"]) / len(Packing.load(path).radii)
-    z = np.asarray(log["z"])
+    at the end of the cycles' relaxations (before a quench), below jamming."""
+    phi, ke, z, jammed = log["packing_fraction"], log["kinetic_energy"] / n, log["z"], log["jammed"].astype(bool)
     out = {}
     for a in GAS_WINDOWS:
-        m = (phi >= a) & (phi < a + 0.005) & ~np.asarray(log["jammed"], dtype=bool)
+        m = (phi >= a) & (phi < a + 0.005) & ~jammed
         if m.any():
             out[f"{a:.2f}"] = {"kinetic_energy_per_disk": float(np.median(ke[m])), "z": float(z[m].mean())}
     return out
 
 
-def jamming_state(path) -> dict:
-    """The first jammed state of one sample's log: Z (non-rattlers), the rattler and sliding fractions; {} if it
+def _jamming_state(log: dict) -> dict:
+    """The first jammed state of one sample's log: Z (non-rattlers), the rattler and sliding fractions, P; {} if it
     never jammed."""
-    from jamstress import read_compression_log
-
-    log = read_compression_log(path)
-    jammed = np.asarray(log["jammed"], dtype=bool)
+    jammed = log["jammed"].astype(bool)
     if not jammed.any():
         return {}
     first = int(np.argmax(jammed))
-    return {name: float(np.asarray(log[name])[first]) for name in ("z_mechanical", "rattler_fraction",
-                                                                    "sliding_fraction", "pressure")}
+    return {name: float(log[name][first]) for name in ("z_mechanical", "rattler_fraction", "sliding_fraction",
+                                                        "pressure")}
 
 
 def record() -> None:
@@ -239,17 +237,15 @@ def _record_unlocked() -> None:
                 "analysis": scaling.analysis_parameters(c["n"]), "samples": {}})
             for path in found:
                 index = int(path.stem.split("_")[1])
-                if str(index) in entry["samples"]:
-                    entry["samples"][str(index)].setdefault("regimes", regime_costs(path))  # records of older runs
-                    entry["samples"][str(index)].setdefault("gas", gas_state(path))
-                    entry["samples"][str(index)].setdefault("at_jamming", jamming_state(path))
+                if str(index) in entry["samples"]:  # a record of an older run: what it lacks of the log's summaries
+                    rec = entry["samples"][str(index)]
+                    if not {"regimes", "gas", "at_jamming"} <= rec.keys():
+                        rec.update({k: v for k, v in log_summaries(path).items() if k not in rec})
                     continue
                 assert path == sample_paths(RUNS / cell, spec.protocol, index)["file"]
                 rec = scaling.sample_record(path, entry["analysis"])
                 rec["file"] = str(path)
-                rec["regimes"] = regime_costs(path)
-                rec["gas"] = gas_state(path)
-                rec["at_jamming"] = jamming_state(path)
+                rec.update(log_summaries(path))
                 entry["samples"][str(index)] = rec
                 print(f"recorded {entry_key}/{index:03d}: φ {rec['packing_fraction']:.5f} "
                       f"φ_J {rec['jamming_packing_fraction']} MD steps {rec['md_steps']:.3g}")

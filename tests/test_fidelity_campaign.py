@@ -42,7 +42,8 @@ def test_the_dilute_phase_and_the_jamming_state_are_read_from_the_log(campaign, 
     start = js.Packing.random(n=48, packing_fraction=0.55, seed=2)
     res = js.compress(start, js.HertzMindlin(), "frictional", strain_step=2e-3, target_pressure=2.0)
     path = res.save(tmp_path / "c.h5")
-    gas = campaign.gas_state(path)
+    summaries = campaign.log_summaries(path)
+    gas = summaries["gas"]
     log = js.read_compression_log(path)
     phi = np.asarray(log["packing_fraction"])
     unjammed = ~np.asarray(log["jammed"], dtype=bool)
@@ -57,7 +58,7 @@ def test_the_dilute_phase_and_the_jamming_state_are_read_from_the_log(campaign, 
     assert gas, "the run crosses at least one window below jamming"
     first = int(np.argmax(~unjammed))
     assert not unjammed[first] and unjammed[:first].all()
-    at_jamming = campaign.jamming_state(path)
+    at_jamming = summaries["at_jamming"]
     for name in ("z_mechanical", "rattler_fraction", "sliding_fraction", "pressure"):
         assert at_jamming[name] == np.asarray(log[name])[first]
     assert at_jamming["pressure"] > 1e-4  # the jamming rule: the first relaxed state with P > 1e-4
