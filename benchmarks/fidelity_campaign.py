@@ -269,6 +269,13 @@ def _mean_err(values: list) -> str:
     return f"{a.mean():.4f} ± {a.std(ddof=1) / np.sqrt(len(a)):.4f} ({len(a)})"
 
 
+def _cell_samples(key: str, data: dict, scaling_data: dict | None = None) -> list:
+    """The per-sample records of a fidelity cell "cell/protocol" or a scaling cell "scaling:cell/protocol"."""
+    if key.startswith("scaling:"):
+        return list((scaling_data or {}).get(key.removeprefix("scaling:"), {}).get("samples", []))
+    return list(data["cells"].get(key, {}).get("samples", {}).values())
+
+
 def phi_j_figure(data: dict, n: int, families: dict) -> Path:
     """docs/figures/fidelity_phij_n<N>.png: φ_J against μ for each damping family (every sample, and the mean with its
     standard error where there are ≥ 2), beside Silbert's values."""
@@ -284,7 +291,7 @@ def phi_j_figure(data: dict, n: int, families: dict) -> Path:
     for c, (fam, name) in enumerate(families.items()):
         labelled = False
         for mu in (0.0, 0.1, 0.5, 1.0):
-            rec = data["cells"].get(f"n{n}-paper-mu{mu:g}-{fam}/frictional", {}).get("samples", {}).values()
+            rec = _cell_samples(f"n{n}-paper-mu{mu:g}-{fam}/frictional", data)
             phi = [r["jamming_packing_fraction"] for r in rec if r["jamming_packing_fraction"] is not None]
             if not phi:
                 continue
@@ -305,8 +312,7 @@ def _friction_effect(data: dict, n: int, families: dict) -> list:
     """Lines of a table: Δφ_J = φ_J(μ = 1) − φ_J(μ = 0) of each family recorded at both, beside Silbert's."""
     rows = []
     for fam, name in families.items():
-        phi = {mu: [r["jamming_packing_fraction"] for r in
-                    data["cells"].get(f"n{n}-paper-mu{mu:g}-{fam}/frictional", {}).get("samples", {}).values()
+        phi = {mu: [r["jamming_packing_fraction"] for r in _cell_samples(f"n{n}-paper-mu{mu:g}-{fam}/frictional", data)
                     if r["jamming_packing_fraction"] is not None]  # a sample that never jammed has none
                for mu in (0.0, 1.0)}
         if phi[0.0] and phi[1.0]:
@@ -345,13 +351,6 @@ LEVERS = (
     ("friction on → off until jamming (paper rung, N 400)", "scaling:n400-paper/frictional",
      "scaling:n400-paper/frictionless-until-jamming"),
 )
-
-
-def _cell_samples(key: str, data: dict, scaling_data: dict) -> list:
-    """The per-sample records of a fidelity cell "cell/protocol" or a scaling cell "scaling:cell/protocol"."""
-    if key.startswith("scaling:"):
-        return list(scaling_data.get(key.removeprefix("scaling:"), {}).get("samples", []))
-    return list(data["cells"].get(key, {}).get("samples", {}).values())
 
 
 def _difference(a: list, b: list, field: str) -> str:
@@ -422,8 +421,7 @@ def report() -> Path:
         rows = []
         for mu in (0.0, 0.1, 0.5, 1.0, 10.0):
             cells = {fam: f"n{n}-paper-mu{mu:g}-{fam}" for fam in families}
-            rec = {fam: list(data["cells"].get(f"{cell}/frictional", {}).get("samples", {}).values())
-                   for fam, cell in cells.items()}
+            rec = {fam: _cell_samples(f"{cell}/frictional", data) for fam, cell in cells.items()}
             if not any(rec.values()):
                 continue
             rows.append([f"{mu:g}", f"{SILBERT_PHI_J[mu]:.3f}"] +
