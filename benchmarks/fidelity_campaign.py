@@ -158,11 +158,16 @@ def work(commit: bool) -> None:
                 print(f"{cell}: held by another process, next", flush=True)
                 continue
             print(f"{cell} {protocol}: {samples} samples", flush=True)
-            run(cell, samples, protocol)
-            record()
-            report()
-            if commit:
-                commit_records(f"docs/fidelity.json: record {cell} ({protocol})")
+            run_and_record(cell, samples, protocol, commit)
+
+
+def run_and_record(cell: str, samples: int, protocol: str | None, commit: bool) -> None:
+    """Run (or resume) a cell, then record its finished samples, rewrite the report and (with ``commit``) commit."""
+    run(cell, samples, protocol)
+    record()
+    report()
+    if commit:
+        commit_records(f"docs/fidelity.json: record {cell}" + (f" ({protocol})" if protocol else ""))
 
 
 REGIMES = ("gas (φ < 0.75)", "dense gas (φ < φ_J − 0.01)", "fragile (the last 0.01 before jamming)", "jammed")
@@ -514,11 +519,7 @@ def main(argv=None) -> int:
         run(a.cell, a.samples, a.protocol)
     elif a.what == "queue":
         for cell in a.cells:
-            run(cell, a.samples, a.protocol)
-            record()
-            report()
-            if a.commit:
-                commit_records(f"docs/fidelity.json: record {cell}" + (f" ({a.protocol})" if a.protocol else ""))
+            run_and_record(cell, a.samples, a.protocol, a.commit)
     elif a.what == "work":
         work(a.commit)
     elif a.what == "report":
