@@ -314,29 +314,32 @@ def phi_j_figure(data: dict, n: int, families: dict) -> Path:
 
 
 def _friction_effect(data: dict, n: int, families: dict) -> list:
-    """Lines of a table: Δφ_J = φ_J(μ = 1) − φ_J(μ = 0) of each family recorded at both, beside Silbert's."""
+    """Lines of a table: Δφ_J = φ_J(μ = 1) − φ_J(μ = 0) of each family recorded at both (± the combined standard
+    error where both have ≥ 2 samples), beside Silbert's."""
     rows = []
     for fam, name in families.items():
-        phi = {mu: [r["jamming_packing_fraction"] for r in _cell_samples(f"n{n}-paper-mu{mu:g}-{fam}/frictional", data)
+        rec = {mu: [r for r in _cell_samples(f"n{n}-paper-mu{mu:g}-{fam}/frictional", data)
                     if r["jamming_packing_fraction"] is not None]  # a sample that never jammed has none
                for mu in (0.0, 1.0)}
-        if phi[0.0] and phi[1.0]:
-            rows.append(f"| {name} | {np.mean(phi[0.0]):.4f} | {np.mean(phi[1.0]):.4f} | "
-                        f"{np.mean(phi[1.0]) - np.mean(phi[0.0]):+.4f} | {len(phi[0.0])} + {len(phi[1.0])} |")
+        if rec[0.0] and rec[1.0]:
+            rows.append(f"| {name} | {_mean_err([r['jamming_packing_fraction'] for r in rec[0.0]])} | "
+                        f"{_mean_err([r['jamming_packing_fraction'] for r in rec[1.0]])} | "
+                        f"{_difference(rec[0.0], rec[1.0], 'jamming_packing_fraction')} | "
+                        f"{_difference(rec[0.0], rec[1.0], 'packing_fraction')} |")
     if not rows:
         return []
-    return ["How much the friction is felt: Δφ_J from μ = 0 to μ = 1 (the means; samples at μ 0 + μ 1).", "",
-            "| model | φ_J, μ = 0 | φ_J, μ = 1 | Δφ_J | samples |", "|---|---|---|---|---|",
+    return ["How much the friction is felt: φ_J from μ = 0 to μ = 1, and Δ = mean at μ 1 − mean at μ 0 (± the combined "
+            "standard error where both have ≥ 2 samples).", "",
+            "| model | φ_J, μ = 0 | φ_J, μ = 1 | Δφ_J | Δφ at P = 72 |", "|---|---|---|---|---|",
             f"| Silbert 2010 | {SILBERT_PHI_J[0.0]:.3f} | {SILBERT_PHI_J[1.0]:.3f} | "
             f"{SILBERT_PHI_J[1.0] - SILBERT_PHI_J[0.0]:+.3f} | |", *rows, ""]
 
 
 SCALING_RECORDS = Path("docs/scaling.json")
 # what one change of model, protocol or size does to φ_J and φ at P = 72: (lever, from, to), each a fidelity cell
-# "cell/protocol" or a scaling cell "scaling:cell/protocol" (docs/scaling.json, the same model as mu1-visco)
+# "cell/protocol" or a scaling cell "scaling:cell/protocol" (docs/scaling.json, the same model as mu1-visco);
+# μ 0 → 1 of each family is the report's friction-effect table (_friction_effect)
 LEVERS = (
-    ("μ 0 → 1, viscoelastic", "n200-paper-mu0-visco/frictional", "n200-paper-mu1-visco/frictional"),
-    ("μ 0 → 1, e 0.3", "n200-paper-mu0-e0.3/frictional", "n200-paper-mu1-e0.3/frictional"),
     ("damping viscoelastic → e 0.3 (μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-e0.3/frictional"),
     ("e 0.3 → 0.1 (μ 1)", "n200-paper-mu1-e0.3/frictional", "n200-paper-mu1-e0.1/frictional"),
     ("e 0.3 → 0.7 (μ 1)", "n200-paper-mu1-e0.3/frictional", "n200-paper-mu1-e0.7/frictional"),
@@ -344,8 +347,6 @@ LEVERS = (
     ("quench until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
      "n200-paper-mu1-visco-quench/frictional"),
     ("viscous damping 10 until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
-     "n200-paper-mu1-visco-vd10/frictional"),
-    ("μ 0 → 1 under viscous damping 10 until jamming", "n200-paper-mu0-visco-vd10/frictional",
      "n200-paper-mu1-visco-vd10/frictional"),
     ("γ_t 0 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-gt0/frictional"),
     ("k_n 2e5 → 2e4 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-kn2e4/frictional"),
@@ -415,7 +416,8 @@ def report() -> Path:
     for the levers that compare with its cells)."""
     data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"cells": {}}
     families = {"visco": "viscoelastic, γ_n 5e4", "e0.3": "coeff_restitution, e 0.3",
-                "visco-quench": "viscoelastic, quenched until jamming"}
+                "visco-quench": "viscoelastic, quenched until jamming",
+                "visco-vd10": "viscoelastic, viscous damping 10 until jamming"}
     lines = ["# The fidelity campaign: φ_J(μ) on the paper's rung", "",
              "Frictional protocol, the paper's rung (strain step 2e-5, every |F|, |τ| < 1e-7, P = 72), dt 1e-4, "
              "k_n 2e5, the scaling preset's dilute start (φ 0.5, master seed 1). φ_J: the first relaxed state with P > 1e-4. "
