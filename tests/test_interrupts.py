@@ -15,10 +15,11 @@ from interrupted_runs import assert_same_result
 from jamstress import interrupts, protocol_engine
 
 JAMSTRESS = str(Path(sys.executable).with_name("jamstress"))
-# a frictional run of about 10 s here: 64 disks, strain step 1e-3 to P = 20
-COMPRESS = ["--n", "64", "--phi0", "0.5", "--strain-step", "1e-3", "--force-tol", "1e-6", "--target-pressure", "20",
+# a frictional run of about 3 s here: 64 disks, strain step 1e-3 to P = 20, relaxed to 1e-5 (the bits of a resumed
+# run do not depend on the tolerance)
+COMPRESS = ["--n", "64", "--phi0", "0.5", "--strain-step", "1e-3", "--force-tol", "1e-5", "--target-pressure", "20",
             "--mu", "1", "--quiet"]
-ENSEMBLE = ["--n", "64", "--phi0", "0.5", "--strain-step", "3e-4", "--force-tol", "1e-6", "--target-pressure", "20",
+ENSEMBLE = ["--n", "64", "--phi0", "0.5", "--strain-step", "3e-4", "--force-tol", "1e-5", "--target-pressure", "20",
             "--max-relax-steps", "20000", "--samples", "2", "--workers", "1", "--checkpoint-every", "0.2", "--quiet"]
 
 
@@ -151,6 +152,7 @@ def test_signal_to_a_lammps_backend_compress_checkpoints_and_the_resumed_run_end
     cmd = [JAMSTRESS, "compress", *COMPRESS, "--backend", "lammps", "--lever-arm", "lammps", "--ranks", str(ranks),
            "--checkpoint-every", "0.2", "--out", str(out)]
     cmd.remove("--quiet")  # the launcher passes a signal on at the next log row
+    cmd[cmd.index("--strain-step") + 1] = "3e-3"  # a third of the cycles: LAMMPS takes about 10 s here, not 20
     status, err = _signal_when(cmd, ckpt.exists, signal.SIGINT)
     assert status == 130, err
     assert f"interrupted by SIGINT: checkpoint {ckpt}" in err and "Traceback" not in err

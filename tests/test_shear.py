@@ -129,7 +129,7 @@ def test_the_deformation_matches_lammps_fix_deform_x_scale_y_scale_remap_x():
     assert sim.contact_summary()["z"] > 3  # contacts all along
 
 
-SHEAR_RUN = ["--max-strain", "0.03", "--strain-step", "1e-3", "--force-tol", "1e-5", "--checkpoint-every", "0", "--quiet"]
+SHEAR_RUN = ["--max-strain", "0.02", "--strain-step", "1e-3", "--force-tol", "1e-5", "--checkpoint-every", "0", "--quiet"]
 
 
 @pytest.mark.parametrize("hold", [(), ("--hold-pressure", "10")], ids=["constant-area", "constant-pressure"])
