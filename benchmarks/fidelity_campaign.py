@@ -116,6 +116,9 @@ PLAN = (
     ("n200-paper-mu0.1-visco", "frictional", 2),
     ("n200-paper-mu0.5-e0.3", "frictional", 2),
     ("n200-paper-mu0.1-e0.3", "frictional", 2),
+    # the calibration table's other protocol (item 4: φ and φ_J of both protocols) for both families at μ 1
+    ("n200-paper-mu1-visco", "frictionless-until-jamming", 1),
+    ("n200-paper-mu1-e0.3", "frictionless-until-jamming", 1),
     ("n200-paper-mu1-visco-vd10", "frictional", 2),
     ("n200-paper-mu1-e0.7", "frictional", 2),
     ("n200-paper-mu1-visco-quench", "frictional", 2),
@@ -354,6 +357,10 @@ LEVERS = (
     ("rung paper → strain step 1e-4, force tol 1e-6 (N 400)", "scaling:n400-paper/frictional",
      "scaling:n400-r1e-4/frictional"),
     ("rung paper → quick, 3e-4, capped (N 400)", "scaling:n400-paper/frictional", "scaling:n400-r3e-4/frictional"),
+    ("friction on → off until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
+     "n200-paper-mu1-visco/frictionless-until-jamming"),
+    ("friction on → off until jamming (e 0.3, μ 1)", "n200-paper-mu1-e0.3/frictional",
+     "n200-paper-mu1-e0.3/frictionless-until-jamming"),
     ("friction on → off until jamming (paper rung, N 400)", "scaling:n400-paper/frictional",
      "scaling:n400-paper/frictionless-until-jamming"),
 )
