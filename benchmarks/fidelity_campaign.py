@@ -177,15 +177,19 @@ REGIMES = ("gas (φ < 0.75)", "dense gas (φ < φ_J − 0.01)", "fragile (the la
 
 
 def log_summaries(path) -> dict:
-    """What a sample's record keeps of its compression log, the log and the packing read once: ``regimes``
-    (_regime_costs), ``gas`` (_gas_state) and ``at_jamming`` (_jamming_state)."""
+    """What a sample's record keeps of its compression log (LOG_SUMMARIES), the log and the packing read once:
+    ``regimes`` (_regime_costs), ``gas`` (_gas_state), ``at_jamming`` (_jamming_state) and ``capped``
+    (_capped_relaxations)."""
     from jamstress import Packing, read_compression_log
 
     log = {k: np.asarray(v) for k, v in read_compression_log(path).items()}
     packing = Packing.load(path)
     phi_j = (packing.metadata["compression"].get("jamming") or {}).get("packing_fraction", np.inf)
     return {"regimes": _regime_costs(log, phi_j), "gas": _gas_state(log, len(packing.radii)),
-            "at_jamming": _jamming_state(log)}
+            "at_jamming": _jamming_state(log), "capped": _capped_relaxations(log)}
+
+
+LOG_SUMMARIES = frozenset({"regimes", "gas", "at_jamming", "capped"})
 
 
 def _regime_costs(log: dict, phi_j: float) -> dict:
@@ -221,6 +225,18 @@ def _jamming_state(log: dict) -> dict:
                                                         "pressure")}
 
 
+def _capped_relaxations(log: dict) -> dict:
+    """The cycles whose relaxation stopped at max_relax_steps, not at the force tolerance: how many of the cycles
+    before the first jammed state, how many after it, and φ of the first (None if none). The paper relaxes every
+    cycle to the tolerance; a capped cycle is compressed again while it still moves."""
+    capped, jammed = ~log["converged"].astype(bool), log["jammed"].astype(bool)
+    first_jammed = int(np.argmax(jammed)) if jammed.any() else len(jammed)
+    before = capped[:first_jammed]
+    return {"before_jamming": int(before.sum()), "cycles_before_jamming": first_jammed,
+            "after_jamming": int(capped[first_jammed:].sum()),
+            "first_packing_fraction": float(log["packing_fraction"][np.argmax(capped)]) if capped.any() else None}
+
+
 def record() -> None:
     """Every finished, not yet recorded sample into docs/fidelity.json, under a lock (queues share the file)."""
     with open(RECORDS.with_name(f".{RECORDS.name}.lock"), "w") as lock:
@@ -247,7 +263,7 @@ def _record_unlocked() -> None:
                 index = int(path.stem.split("_")[1])
                 if str(index) in entry["samples"]:  # a record of an older run: what it lacks of the log's summaries
                     rec = entry["samples"][str(index)]
-                    if not {"regimes", "gas", "at_jamming"} <= rec.keys():
+                    if not LOG_SUMMARIES <= rec.keys():
                         rec.update({k: v for k, v in log_summaries(path).items() if k not in rec})
                     continue
                 assert path == sample_paths(RUNS / cell, spec.protocol, index)["file"]
@@ -462,13 +478,22 @@ def report() -> Path:
     costed = [(e, r) for e in entries for r in e["samples"].values() if "regimes" in r]
     if costed:
         lines += ["", "## Where a sample's MD steps go", "",
-                  "MD steps per cycle and share of the sample's MD steps, by regime of its log (φ_J: the sample's own).",
-                  "", "| cell | sample | " + " | ".join(REGIMES) + " |", "|" + "---|" * (2 + len(REGIMES))]
+                  "MD steps per cycle and share of the sample's MD steps, by regime of its log (φ_J: the sample's own). "
+                  "Capped: the cycles before the first jammed state whose relaxation stopped at the cap "
+                  "(max_relax_steps) instead of the force tolerance, so that the packing was compressed again while "
+                  "it still moved, and φ of the first (where recorded).",
+                  "", "| cell | sample | " + " | ".join(REGIMES) + " | capped before φ_J |",
+                  "|" + "---|" * (3 + len(REGIMES))]
         for e, r in costed:
             total = sum(v["md_steps"] for v in r["regimes"].values())
             cells = [f"{v['md_steps'] / max(v['cycles'], 1):.3g} per cycle ({100 * v['md_steps'] / total:.0f} %)"
                      for v in (r["regimes"][name] for name in REGIMES)]
-            lines.append(f"| {e['cell']}/{e['protocol']} | {r['index']:03d} | " + " | ".join(cells) + " |")
+            if (c := r.get("capped")) is None:
+                capped = "—"
+            else:
+                capped = (f"{c['before_jamming']} of {c['cycles_before_jamming']} cycles at cap {e['compress']['max_relax_steps']:.0e}"
+                          + (f", first at φ {c['first_packing_fraction']:.4f}" if c["before_jamming"] else ""))
+            lines.append(f"| {e['cell']}/{e['protocol']} | {r['index']:03d} | " + " | ".join(cells) + f" | {capped} |")
     if entries:
         lines += ["", "## Every scanned cell", "",
                   "The calibration targets on this rung: φ = 0.819 (frictional) and 0.846 (friction off until jamming) "

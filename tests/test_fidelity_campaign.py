@@ -91,3 +91,17 @@ def test_the_plan_names_cells_and_protocols(campaign):
     for cell, protocol, samples in campaign.PLAN:  # a cell comes back only to ask for more samples
         assert samples > asked.get((cell, protocol), 0), (cell, protocol)
         asked[(cell, protocol)] = samples
+
+
+
+def test_the_capped_relaxations_are_counted_before_and_after_the_first_jammed_state(campaign):
+    # cycles 0-7: capped at 2 and 4 before the first jammed state (5), at 6 after it; a never-jammed log counts all
+    log = {"converged": np.array([1, 1, 0, 1, 0, 1, 0, 1]), "jammed": np.array([0, 0, 0, 0, 0, 1, 1, 0]),
+           "packing_fraction": np.linspace(0.80, 0.807, 8)}
+    assert campaign._capped_relaxations(log) == {"before_jamming": 2, "cycles_before_jamming": 5, "after_jamming": 1,
+                                                 "first_packing_fraction": log["packing_fraction"][2]}
+    never = {**log, "jammed": np.zeros(8)}
+    assert campaign._capped_relaxations(never) == {"before_jamming": 3, "cycles_before_jamming": 8,
+                                                   "after_jamming": 0, "first_packing_fraction": log["packing_fraction"][2]}
+    relaxed = {**log, "converged": np.ones(8)}
+    assert campaign._capped_relaxations(relaxed)["first_packing_fraction"] is None
