@@ -23,6 +23,23 @@ def test_compress_command_writes_a_packing(tmp_path):
     assert not (tmp_path / "p.h5.ckpt.h5").exists()
 
 
+
+def test_compress_takes_the_calibrated_models_constants_from_the_command_line(tmp_path):
+    """--kn, --gamma-n, --dt and --max-relax-steps reach the model and the settings stored with the packing."""
+    from jamstress import h5
+
+    out = tmp_path / "p.h5"
+    result = runner.invoke(app, ["compress", "--n", "32", "--phi0", "0.5", "--strain-step", "2e-3",
+                                 "--target-pressure", "2", "--mu", "1", "--kn", "1e5", "--gamma-n", "5e4", "--dt",
+                                 "1e-4", "--max-relax-steps", "400000", "--out", str(out), "--quiet"])
+    assert result.exit_code == 0, result.output
+    model = h5.load_model(out)
+    assert (model["kn"], model["gamma_n"], model["mu"]) == (1e5, 5e4, 1.0)
+    settings = js.Packing.load(out).metadata["settings"]
+    assert (settings["dt"], settings["max_relax_steps"]) == (1e-4, 400000)
+    bad = runner.invoke(app, ["compress", "--n", "32", "--dt", "-1", "--out", str(tmp_path / "q.h5"), "--quiet"])
+    assert bad.exit_code == 2 and "compress.dt = -1.0" in bad.output and not (tmp_path / "q.h5").exists()
+
 def test_compress_warns_in_one_line_when_the_final_state_is_not_relaxed(tmp_path):
     cfg = tmp_path / "run.toml"
     cfg.write_text("[packing]\nn = 32\npacking_fraction = 0.5\nseed = 4\n"

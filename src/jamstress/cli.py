@@ -130,8 +130,13 @@ def compress(
     strain_step: Optional[float] = typer.Option(None, help="box strain per cycle [2e-5, paper]"),
     force_tol: Optional[float] = typer.Option(None, help="relaxation tolerance on every |F|, |τ| [1e-7, paper]"),
     mu: Optional[float] = typer.Option(None, help="friction coefficient [0.5]"),
+    kn: Optional[float] = typer.Option(None, help="Hertz normal stiffness (LAMMPS Kn) [2e5]"),
+    gamma_n: Optional[float] = typer.Option(None, help="normal damping (LAMMPS gamma_n) [5000; the calibrated "
+                                            "model: 5e4 with --dt 1e-4, docs/calibration.md]"),
     damping: Optional[str] = DAMPING_OPTION,
     restitution: Optional[float] = RESTITUTION_OPTION,
+    dt: Optional[float] = typer.Option(None, help="MD time step [2e-4]"),
+    max_relax_steps: Optional[int] = typer.Option(None, help="cap on MD steps of one relaxation [2e6]"),
     viscous_damping: Optional[float] = typer.Option(None, help="velocity damping rate γ, v × e^(−γ dt) per step [0: pure NVE, paper]"),
     quench_until_jamming: Optional[bool] = typer.Option(None, "--quench-until-jamming", help="zero every v and ω after each relaxation until jamming [off: NVE, paper]"),
     config: Optional[Path] = typer.Option(None, help="TOML run file (tables packing, model, compress)"),
@@ -152,11 +157,11 @@ def compress(
 
     overrides = {"packing": {k: v for k, v in dict(n=n, seed=seed, packing_fraction=packing_fraction,
                                                    walled=walls).items() if v is not None},
-                 "model": {k: v for k, v in dict(mu=mu, lever_arm=lever_arm, damping=damping,
+                 "model": {k: v for k, v in dict(mu=mu, kn=kn, gamma_n=gamma_n, lever_arm=lever_arm, damping=damping,
                                                  restitution=restitution).items() if v is not None},
                  "compress": {k: v for k, v in dict(protocol=protocol, target_pressure=target_pressure,
-                                                    strain_step=strain_step, force_tol=force_tol,
-                                                    viscous_damping=viscous_damping,
+                                                    strain_step=strain_step, force_tol=force_tol, dt=dt,
+                                                    max_relax_steps=max_relax_steps, viscous_damping=viscous_damping,
                                                     quench_until_jamming=quench_until_jamming).items() if v is not None}}
     if checkpoint_every is not None:
         overrides["checkpoint_interval"] = checkpoint_every
