@@ -491,7 +491,8 @@ def report() -> Path:
             if (c := r.get("capped")) is None:
                 capped = "—"
             else:
-                capped = (f"{c['before_jamming']} of {c['cycles_before_jamming']} cycles at cap {e['compress']['max_relax_steps']:.0e}"
+                capped = (f"{c['before_jamming']} of {c['cycles_before_jamming']} cycles at cap "
+                          f"{e['compress']['max_relax_steps']:.0e}"
                           + (f", first at φ {c['first_packing_fraction']:.4f}" if c["before_jamming"] else ""))
             lines.append(f"| {e['cell']}/{e['protocol']} | {r['index']:03d} | " + " | ".join(cells) + f" | {capped} |")
     if entries:

@@ -23,7 +23,6 @@ def test_compress_command_writes_a_packing(tmp_path):
     assert not (tmp_path / "p.h5.ckpt.h5").exists()
 
 
-
 def test_compress_takes_the_calibrated_models_constants_from_the_command_line(tmp_path):
     """--kn, --gamma-n, --dt and --max-relax-steps reach the model and the settings stored with the packing."""
     from jamstress import h5
@@ -39,6 +38,7 @@ def test_compress_takes_the_calibrated_models_constants_from_the_command_line(tm
     assert (settings["dt"], settings["max_relax_steps"]) == (1e-4, 400000)
     bad = runner.invoke(app, ["compress", "--n", "32", "--dt", "-1", "--out", str(tmp_path / "q.h5"), "--quiet"])
     assert bad.exit_code == 2 and "compress.dt = -1.0" in bad.output and not (tmp_path / "q.h5").exists()
+
 
 def test_compress_warns_in_one_line_when_the_final_state_is_not_relaxed(tmp_path):
     cfg = tmp_path / "run.toml"

@@ -93,7 +93,6 @@ def test_the_plan_names_cells_and_protocols(campaign):
         asked[(cell, protocol)] = samples
 
 
-
 def test_the_capped_relaxations_are_counted_before_and_after_the_first_jammed_state(campaign):
     # cycles 0-7: capped at 2 and 4 before the first jammed state (5), at 6 after it; a never-jammed log counts all
     log = {"converged": np.array([1, 1, 0, 1, 0, 1, 0, 1]), "jammed": np.array([0, 0, 0, 0, 0, 1, 1, 0]),
