@@ -303,14 +303,12 @@ def time_limit_with_full_logs(engine):
 def scaling_rung_smoke(engine):
     """``benchmarks/gpu_scaling_rung.py --smoke --samples 1`` (cuda only): the rung's two protocols as one batch
     of 16-disk systems, compared with the numba engine's runs of the same seeds; the sample files it saved."""
-    import importlib.util
     import json
     import tempfile
 
-    path = Path(__file__).parents[1] / "benchmarks" / "gpu_scaling_rung.py"
-    spec = importlib.util.spec_from_file_location("gpu_scaling_rung", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    from benchmark_scripts import load_benchmark
+
+    module = load_benchmark("gpu_scaling_rung")
     with tempfile.TemporaryDirectory() as tmp:
         assert module.main(["--smoke", "--samples", "1", "--budget", "1e9", "--out", tmp]) == 0
         record = json.loads((Path(tmp) / "gpu_scaling_rung.json").read_text())

@@ -1,23 +1,16 @@
 """benchmarks/fidelity_campaign.py: its levers and plan name real cells, its summaries of a log are right, and a cell
 is claimed by one process at a time."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import jamstress as js
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "fidelity_campaign.py"
+from benchmark_scripts import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def campaign():
-    spec = importlib.util.spec_from_file_location("fidelity_campaign", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("fidelity_campaign")
 
 
 def test_every_lever_names_a_cell_and_a_protocol(campaign):

@@ -1,23 +1,16 @@
 """benchmarks/network_span.py: which contact clusters wrap the periodic box, on cases with a known answer and
 against the engine's rattler count."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import jamstress as js
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "network_span.py"
+from benchmark_scripts import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def span():
-    spec = importlib.util.spec_from_file_location("network_span", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("network_span")
 
 
 def _row(n, box_x):
