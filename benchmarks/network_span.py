@@ -28,20 +28,20 @@ def spanning_clusters(positions, radii, box, min_contacts: int = 2) -> list:
     alive = np.ones(len(r), bool)
     while (drop := alive & ((touch & alive).sum(axis=1) < min_contacts)).any():
         alive &= ~drop
-    cluster = np.full(len(r), -1)
+    seen = np.zeros(len(r), bool)
     unwrapped = np.zeros_like(x)
     clusters = []
     for seed in np.flatnonzero(alive):
-        if cluster[seed] >= 0:
+        if seen[seed]:
             continue
-        cluster[seed], unwrapped[seed] = len(clusters), x[seed]
+        seen[seed], unwrapped[seed] = True, x[seed]
         members, windings, queue = [seed], set(), deque([seed])
         while queue:
             i = queue.popleft()
             for j in np.flatnonzero(touch[i] & alive):
                 there = unwrapped[i] - d[i, j]
-                if cluster[j] < 0:
-                    cluster[j], unwrapped[j] = len(clusters), there
+                if not seen[j]:
+                    seen[j], unwrapped[j] = True, there
                     members.append(j)
                     queue.append(j)
                 elif (w := tuple(int(v) for v in np.round((unwrapped[j] - there) / box))) != (0, 0):
