@@ -108,7 +108,6 @@ PLAN = (
     ("n200-paper-mu1-visco-vd10", "frictional", 1),  # the colder, overdamped dilute phase: clusters persist
     ("n200-paper-mu1-visco", "frictional", 2),  # item 3's errors, from μ 1 and μ 0 of both families on
     ("n200-paper-mu1-e0.9", "frictional", 1),
-    ("n200-paper-mu0-visco-vd10", "frictional", 1),  # vd10 at μ 0, its control: do the clusters need friction?
     ("n200-paper-mu0-visco", "frictional", 2),
     ("n200-paper-mu1-e0.3", "frictional", 2),
     ("n200-paper-mu0-e0.3", "frictional", 2),
@@ -116,6 +115,9 @@ PLAN = (
     ("n200-paper-mu0.1-visco", "frictional", 2),
     ("n200-paper-mu0.5-e0.3", "frictional", 2),
     ("n200-paper-mu0.1-e0.3", "frictional", 2),
+    # vd10 at μ 0, its control (do the clusters need friction?), after item 3: from φ 0.81 on its relaxations near
+    # the 2e6 cap, about 3 core-hours to its jamming
+    ("n200-paper-mu0-visco-vd10", "frictional", 1),
     # the calibration table's other protocol (item 4: φ and φ_J of both protocols) for both families at μ 1
     ("n200-paper-mu1-visco", "frictionless-until-jamming", 1),
     ("n200-paper-mu1-e0.3", "frictionless-until-jamming", 1),
