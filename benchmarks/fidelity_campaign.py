@@ -56,14 +56,21 @@ MODELS = {
     # P/k_n at P = 72 grows ~4.6×; dt 1e-4 stays below the stability bound, which grows as k_n^−1/2)
     "mu1-visco-gt0": {"mu": 1.0, "gamma_n": 5e4, "tangential_damping": False},
     "mu1-visco-kn2e4": {"mu": 1.0, "gamma_n": 5e4, "kn": 2e4},
+    # and a 10× stiffer one, the only lever found toward the friction-off target 0.846 (below the frictionless φ_J
+    # at P = 72 with k_n 2e5: docs/calibration.md); at e 0.3, whose restitution does not depend on k_n as the
+    # viscoelastic one does
+    "mu1-e0.3-kn2e6": {"mu": 1.0, "damping": "coeff_restitution", "restitution": 0.3, "kn": 2e6},
 }
+# the time step where a model needs its own: the Verlet bound at a given overlap scales as k_n^−1/2 (model.py)
+MODEL_DT = {"mu1-e0.3-kn2e6": scaling.DT / 10 ** 0.5}
 # protocol variants (a suffix of the cell name), each a departure from the seed's NVE until jamming, then the paper's
 # NVE: "vd10" damps every velocity at γ = 10 (a cold dilute phase: with it, contacts survive below jamming, issue 30;
 # about 20× the MD steps per gas cycle); "quench" sets every velocity and spin to zero after each relaxation, so
 # that each cycle starts at rest as a minimiser's does (no extra MD steps)
 VARIANTS = {"": {}, "-vd10": {"viscous_damping": 10.0, "viscous_damping_until_jamming": True},
             "-quench": {"quench_until_jamming": True}}
-CELLS = {f"n{n}-{rung}-{name}{suffix}": {"n": n, "rung": rung, "model": model, "compress": variant}
+CELLS = {f"n{n}-{rung}-{name}{suffix}": {"n": n, "rung": rung, "model": model, "dt": MODEL_DT.get(name, scaling.DT),
+                                         "compress": variant}
          for n in (200, 400) for rung in ("paper",) for name, model in MODELS.items()
          for suffix, variant in VARIANTS.items()
          if suffix != "-vd10" or name.startswith("mu1-") or name == "mu0-visco"}
@@ -71,7 +78,7 @@ CELLS = {f"n{n}-{rung}-{name}{suffix}": {"n": n, "rung": rung, "model": model, "
 
 def specs(cell: str, samples: int, protocols=scaling.PROTOCOL_NAMES) -> list:
     c = CELLS[cell]
-    compress = {**scaling.RUNGS[c["rung"]], "dt": scaling.DT, "target_pressure": 72.0, **c["compress"]}
+    compress = {**scaling.RUNGS[c["rung"]], "dt": c["dt"], "target_pressure": 72.0, **c["compress"]}
     return [ensemble_spec(samples=samples, master_seed=scaling.MASTER_SEED, threads=1, checkpoint_interval=300.0,
                           packing={"n": c["n"], "packing_fraction": scaling.START_PACKING_FRACTION},
                           model=c["model"], compress={**compress, "protocol": p}) for p in protocols]
@@ -121,6 +128,8 @@ PLAN = (
     # the calibration table's other protocol (item 4: φ and φ_J of both protocols) for both families at μ 1
     ("n200-paper-mu1-visco", "frictionless-until-jamming", 1),
     ("n200-paper-mu1-e0.3", "frictionless-until-jamming", 1),
+    ("n200-paper-mu1-e0.3-kn2e6", "frictionless-until-jamming", 1),
+    ("n200-paper-mu1-e0.3-kn2e6", "frictional", 1),
     ("n200-paper-mu1-visco-vd10", "frictional", 2),
     ("n200-paper-mu1-e0.7", "frictional", 2),
     ("n200-paper-mu1-visco-quench", "frictional", 2),
@@ -371,6 +380,10 @@ LEVERS = (
      "n200-paper-mu1-visco-vd10/frictional"),
     ("γ_t 0 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-gt0/frictional"),
     ("k_n 2e5 → 2e4 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-kn2e4/frictional"),
+    ("k_n 2e5 → 2e6, dt 1e-4 → 3.2e-5 (e 0.3, μ 1)", "n200-paper-mu1-e0.3/frictional",
+     "n200-paper-mu1-e0.3-kn2e6/frictional"),
+    ("k_n 2e5 → 2e6, dt 1e-4 → 3.2e-5 (e 0.3, μ 1, friction off until jamming)",
+     "n200-paper-mu1-e0.3/frictionless-until-jamming", "n200-paper-mu1-e0.3-kn2e6/frictionless-until-jamming"),
     ("N 200 → 400 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "scaling:n400-paper/frictional"),
     ("rung paper → strain step 1e-4, force tol 1e-6 (N 400)", "scaling:n400-paper/frictional",
      "scaling:n400-r1e-4/frictional"),
@@ -508,6 +521,8 @@ def report() -> Path:
             rec = list(e["samples"].values())
             change = {k: v for k, v in e["compress"].items() if k in ("viscous_damping", "viscous_damping_until_jamming",
                                                                       "quench_until_jamming") and v}
+            if e["compress"]["dt"] != scaling.DT:
+                change["dt"] = e["compress"]["dt"]
             lines.append(f"| {e['cell']} | {e['protocol']} | {json.dumps(e['model'])} | {json.dumps(change) if change else '—'} "
                          f"| {_mean_err([r['jamming_packing_fraction'] for r in rec])} "
                          f"| {_mean_err([r['packing_fraction'] for r in rec])} "
