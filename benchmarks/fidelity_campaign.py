@@ -197,10 +197,11 @@ def log_summaries(path) -> dict:
     packing = Packing.load(path)
     phi_j = (packing.metadata["compression"].get("jamming") or {}).get("packing_fraction", np.inf)
     return {"regimes": _regime_costs(log, phi_j), "gas": _gas_state(log, len(packing.radii)),
-            "at_jamming": _jamming_state(log), "capped": _capped_relaxations(log)}
+            "at_jamming": _jamming_state(log), "capped": _capped_relaxations(log),
+            "approach": _approach(log, len(packing.radii))}
 
 
-LOG_SUMMARIES = frozenset({"regimes", "gas", "at_jamming", "capped"})
+LOG_SUMMARIES = frozenset({"regimes", "gas", "at_jamming", "capped", "approach"})
 
 
 def _regime_costs(log: dict, phi_j: float) -> dict:
@@ -222,6 +223,29 @@ def _gas_state(log: dict, n: int) -> dict:
         m = (phi >= a) & (phi < a + 0.005) & ~jammed
         if m.any():
             out[f"{a:.2f}"] = {"kinetic_energy_per_disk": float(np.median(ke[m])), "z": float(z[m].mean())}
+    return out
+
+
+APPROACH_BIN = 0.005  # width in φ of the bins of the approach to jamming (_approach)
+
+
+def _approach(log: dict, n: int) -> dict:
+    """The approach to jamming of one sample, in bins of φ of width APPROACH_BIN over the cycles before the first
+    jammed state: each bin's left edge, the mean Z (contacts per disk), Z of the non-rattlers, rattler fraction and
+    fraction of capped relaxations, and the median kinetic energy per disk, at the end of the relaxations."""
+    jammed = log["jammed"].astype(bool)
+    first = int(np.argmax(jammed)) if jammed.any() else len(jammed)
+    before = {k: np.asarray(v[:first], float) for k, v in log.items()}
+    bins = np.floor(before["packing_fraction"] / APPROACH_BIN).astype(np.int64)
+    means = ("z", "z_mechanical", "rattler_fraction")
+    out = {"packing_fraction": [], "kinetic_energy_per_disk": [], "capped_fraction": [], **{k: [] for k in means}}
+    for b in np.unique(bins):
+        m = bins == b
+        out["packing_fraction"].append(round(float(b * APPROACH_BIN), 6))
+        out["kinetic_energy_per_disk"].append(float(np.median(before["kinetic_energy"][m]) / n))
+        out["capped_fraction"].append(float(1.0 - before["converged"][m].mean()))
+        for k in means:
+            out[k].append(float(before[k][m].mean()))
     return out
 
 
@@ -448,6 +472,49 @@ def _dilute_phase(entries: list) -> list:
     return lines
 
 
+def approach_figure(entries: list) -> Path | None:
+    """docs/figures/fidelity_approach.png: the approach to jamming of every frictional sample with an ``approach``
+    record: Z, the non-rattler fraction and the kinetic energy per disk against φ, up to its first jammed state,
+    coloured by what comes before jamming (NVE as in the seed, a quench, or viscous damping) and μ."""
+    rows = [(e, r) for e in entries for r in e["samples"].values()
+            if r.get("approach") and e["protocol"] == "frictional"]
+    if not rows:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def group(e):
+        c = e["compress"]
+        before = ("viscous damping until jamming" if c.get("viscous_damping_until_jamming") and c.get("viscous_damping")
+                  else "quench until jamming" if c.get("quench_until_jamming") else "NVE until jamming")
+        return f"{before}, μ {e['model']['mu']:g}" if before != "NVE until jamming" else f"{before}, every μ and damping"
+
+    colours, labelled = {}, set()
+    path = Path("docs/figures/fidelity_approach.png")
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+    for e, r in rows:
+        a, name = r["approach"], group(e)
+        colour = colours.setdefault(name, "0.6" if name.startswith("NVE") else f"C{len(colours)}")
+        label = None if name in labelled else name
+        labelled.add(name)
+        phi = np.asarray(a["packing_fraction"]) + APPROACH_BIN / 2
+        axes[0].plot(phi, a["z"], color=colour, lw=1, label=label)
+        axes[1].plot(phi, 1.0 - np.asarray(a["rattler_fraction"]), color=colour, lw=1)
+        axes[2].semilogy(phi, np.maximum(a["kinetic_energy_per_disk"], 1e-20), color=colour, lw=1)
+    axes[0].set(xlabel="φ", ylabel="Z (contacts per disk)")
+    axes[1].set(xlabel="φ", ylabel="non-rattler fraction")
+    axes[2].set(xlabel="φ", ylabel="kinetic energy per disk")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("paper rung, frictional protocol: the approach to jamming (end of each relaxation)", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def report() -> Path:
     """docs/fidelity.md: φ_J(μ) on the paper's rung for both damping families beside Silbert's values, what moves
     φ, the dilute phase and the cost of a sample, from the records alone (docs/fidelity.json, and docs/scaling.json
@@ -490,6 +557,10 @@ def report() -> Path:
     entries = sorted(data["cells"].values(), key=lambda e: (e["n"], e["cell"], e["protocol"]))
     lines += _levers(data)
     lines += _dilute_phase(entries)
+    if figure := approach_figure(entries):
+        lines += ["", "The approach to jamming of every frictional sample whose record has it (bins of φ of width "
+                  f"{APPROACH_BIN}, up to the first jammed state): Z, non-rattler fraction and kinetic energy per disk.",
+                  "", f"![the approach to jamming]({figure.relative_to('docs')})"]
     costed = [(e, r) for e in entries for r in e["samples"].values() if "regimes" in r]
     if costed:
         lines += ["", "## Where a sample's MD steps go", "",
@@ -537,7 +608,7 @@ def commit_records(message: str, retries: int = 10) -> bool:
     """``git commit --only docs/fidelity.json docs/fidelity.md`` (other staged or changed files are left alone),
     retried while another git process holds the index."""
     for _ in range(retries):
-        paths = [str(RECORDS), str(REPORT), *map(str, Path("docs/figures").glob("fidelity_phij_n*.png"))]
+        paths = [str(RECORDS), str(REPORT), *map(str, Path("docs/figures").glob("fidelity_*.png"))]
         subprocess.run(["git", "add", *paths], capture_output=True)  # the first time: untracked
         done = subprocess.run(["git", "commit", "-q", "--only", *paths, "-m", message], capture_output=True, text=True)
         if done.returncode == 0:

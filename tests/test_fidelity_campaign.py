@@ -97,3 +97,17 @@ def test_the_capped_relaxations_are_counted_before_and_after_the_first_jammed_st
                                                    "after_jamming": 0, "first_packing_fraction": log["packing_fraction"][2]}
     relaxed = {**log, "converged": np.ones(8)}
     assert campaign._capped_relaxations(relaxed)["first_packing_fraction"] is None
+
+
+def test_the_approach_bins_the_cycles_before_the_first_jammed_state(campaign):
+    # cycles 0-5 at φ 0.700, 0.702 (bin 0.700), 0.706, 0.708 (bin 0.705), 0.711 (jammed: left out), 0.712
+    log = {"packing_fraction": np.array([0.700, 0.702, 0.706, 0.708, 0.711, 0.712]),
+           "jammed": np.array([0, 0, 0, 0, 1, 1]), "converged": np.array([1, 0, 1, 1, 1, 1]),
+           "kinetic_energy": np.array([2.0, 4.0, 6.0, 10.0, 0.0, 0.0]), "z": np.array([0.1, 0.3, 1.0, 2.0, 3, 3]),
+           "z_mechanical": np.array([0.0, 2.0, 3.0, 3.0, 4, 4]), "rattler_fraction": np.array([1, 0.5, 0.2, 0.4, 0, 0])}
+    a = campaign._approach(log, n=2)
+    assert a["packing_fraction"] == [0.700, 0.705]
+    assert a["kinetic_energy_per_disk"] == pytest.approx([1.5, 4.0])  # medians of 2, 4 and 6, 10, over 2 disks
+    assert a["capped_fraction"] == pytest.approx([0.5, 0.0])
+    assert a["z"] == pytest.approx([0.2, 1.5]) and a["z_mechanical"] == pytest.approx([1.0, 3.0])
+    assert a["rattler_fraction"] == pytest.approx([0.75, 0.3])
