@@ -187,10 +187,10 @@ def run_and_record(cell: str, samples: int, protocol: str | None, commit: bool) 
 REGIMES = ("gas (φ < 0.75)", "dense gas (φ < φ_J − 0.01)", "fragile (the last 0.01 before jamming)", "jammed")
 
 
-def log_summaries(path) -> dict:
+def log_summaries(path, jamming_pressure: float) -> dict:
     """What a sample's record keeps of its compression log (LOG_SUMMARIES), the log and the packing read once:
-    ``regimes`` (_regime_costs), ``gas`` (_gas_state), ``at_jamming`` (_jamming_state) and ``capped``
-    (_capped_relaxations)."""
+    ``regimes`` (_regime_costs), ``gas`` (_gas_state), ``at_jamming`` (_jamming_state), ``capped``
+    (_capped_relaxations), ``approach`` (_approach) and ``unrelaxed_jamming`` (_unrelaxed_jamming)."""
     from jamstress import Packing, read_compression_log
 
     log = {k: np.asarray(v) for k, v in read_compression_log(path).items()}
@@ -198,10 +198,11 @@ def log_summaries(path) -> dict:
     phi_j = (packing.metadata["compression"].get("jamming") or {}).get("packing_fraction", np.inf)
     return {"regimes": _regime_costs(log, phi_j), "gas": _gas_state(log, len(packing.radii)),
             "at_jamming": _jamming_state(log), "capped": _capped_relaxations(log),
-            "approach": _approach(log, len(packing.radii))}
+            "approach": _approach(log, len(packing.radii)),
+            "unrelaxed_jamming": _unrelaxed_jamming(log, jamming_pressure)}
 
 
-LOG_SUMMARIES = frozenset({"regimes", "gas", "at_jamming", "capped", "approach"})
+LOG_SUMMARIES = frozenset({"regimes", "gas", "at_jamming", "capped", "approach", "unrelaxed_jamming"})
 
 
 def _regime_costs(log: dict, phi_j: float) -> dict:
@@ -260,6 +261,20 @@ def _jamming_state(log: dict) -> dict:
                                                         "pressure")}
 
 
+def _unrelaxed_jamming(log: dict, jamming_pressure: float) -> dict:
+    """The first cycle whose pressure exceeds ``jamming_pressure`` with fewer than half of the disks rattlers, relaxed
+    or stopped at the cap: where ``jamming_requires_relaxed=False`` would put jamming (protocols.py). The paper's
+    rung counts relaxed states only; the two differ where the relaxations near jamming stop at the cap. Its φ, whether
+    it was relaxed, and the cycles from it to the first relaxed jammed state (None if that never came); {} if none."""
+    relaxed, jammed = log["converged"].astype(bool), log["jammed"].astype(bool)
+    over = (log["pressure"] > jamming_pressure) & (relaxed | (log["rattler_fraction"] < 0.5))
+    if not over.any():
+        return {}
+    first = int(np.argmax(over))
+    return {"packing_fraction": float(log["packing_fraction"][first]), "relaxed": bool(relaxed[first]),
+            "cycles_to_relaxed_jamming": int(np.argmax(jammed)) - first if jammed.any() else None}
+
+
 def _capped_relaxations(log: dict) -> dict:
     """The cycles whose relaxation stopped at max_relax_steps, not at the force tolerance: how many of the cycles
     before the first jammed state, how many after it, and φ of the first (None if none). The paper relaxes every
@@ -299,12 +314,13 @@ def _record_unlocked() -> None:
                 if str(index) in entry["samples"]:  # a record of an older run: what it lacks of the log's summaries
                     rec = entry["samples"][str(index)]
                     if not LOG_SUMMARIES <= rec.keys():
-                        rec.update({k: v for k, v in log_summaries(path).items() if k not in rec})
+                        rec.update({k: v for k, v in log_summaries(path, entry["compress"]["jamming_pressure"]).items()
+                                    if k not in rec})
                     continue
                 assert path == sample_paths(RUNS / cell, spec.protocol, index)["file"]
                 rec = scaling.sample_record(path, entry["analysis"])
                 rec["file"] = str(path)
-                rec.update(log_summaries(path))
+                rec.update(log_summaries(path, entry["compress"]["jamming_pressure"]))
                 entry["samples"][str(index)] = rec
                 print(f"recorded {entry_key}/{index:03d}: φ {rec['packing_fraction']:.5f} "
                       f"φ_J {rec['jamming_packing_fraction']} MD steps {rec['md_steps']:.3g}")
@@ -586,8 +602,12 @@ def report() -> Path:
                   "The calibration targets on this rung: φ = 0.819 (frictional) and 0.846 (friction off until jamming) "
                   "at P = 72 (the paper).", "",
                   "Z: non-rattlers, at P = 72 and at the first jammed state (where recorded).", "",
-                  "| cell | protocol | model | protocol change | φ_J | φ at P = 72 | Z | Z at φ_J | MD steps | wall min |",
-                  "|" + "---|" * 10]
+                  "φ_J, capped states counted: the first state with P above the jamming threshold and fewer than "
+                  "half of the disks rattlers, relaxed or stopped at the cap (`jamming_requires_relaxed=False`; "
+                  "where recorded).", "",
+                  "| cell | protocol | model | protocol change | φ_J | φ_J, capped states counted | φ at P = 72 | Z "
+                  "| Z at φ_J | MD steps | wall min |",
+                  "|" + "---|" * 11]
         for e in entries:
             rec = list(e["samples"].values())
             change = {k: v for k, v in e["compress"].items() if k in ("viscous_damping", "viscous_damping_until_jamming",
@@ -596,6 +616,7 @@ def report() -> Path:
                 change["dt"] = e["compress"]["dt"]
             lines.append(f"| {e['cell']} | {e['protocol']} | {json.dumps(e['model'])} | {json.dumps(change) if change else '—'} "
                          f"| {_mean_err([r['jamming_packing_fraction'] for r in rec])} "
+                         f"| {_mean_err([r.get('unrelaxed_jamming', {}).get('packing_fraction') for r in rec])} "
                          f"| {_mean_err([r['packing_fraction'] for r in rec])} "
                          f"| {_mean_err([r['z_mechanical'] for r in rec])} "
                          f"| {_mean_err([r.get('at_jamming', {}).get('z_mechanical') for r in rec])} "

@@ -35,7 +35,7 @@ def test_the_dilute_phase_and_the_jamming_state_are_read_from_the_log(campaign, 
     start = js.Packing.random(n=48, packing_fraction=0.55, seed=2)
     res = js.compress(start, js.HertzMindlin(), "frictional", strain_step=2e-3, target_pressure=2.0)
     path = res.save(tmp_path / "c.h5")
-    summaries = campaign.log_summaries(path)
+    summaries = campaign.log_summaries(path, jamming_pressure=1e-4)
     gas = summaries["gas"]
     log = js.read_compression_log(path)
     phi = np.asarray(log["packing_fraction"])
@@ -111,3 +111,14 @@ def test_the_approach_bins_the_cycles_before_the_first_jammed_state(campaign):
     assert a["capped_fraction"] == pytest.approx([0.5, 0.0])
     assert a["z"] == pytest.approx([0.2, 1.5]) and a["z_mechanical"] == pytest.approx([1.0, 3.0])
     assert a["rattler_fraction"] == pytest.approx([0.75, 0.3])
+
+
+def test_unrelaxed_jamming_counts_a_capped_state_only_with_a_backbone(campaign):
+    # cycle 1: over the threshold but mostly rattlers (a gas of collisions); 2: capped with a backbone; 4: relaxed
+    log = {"packing_fraction": np.linspace(0.80, 0.804, 5), "pressure": np.array([1e-6, 2e-4, 3e-4, 5e-5, 4e-4]),
+           "converged": np.array([1, 0, 0, 1, 1]), "rattler_fraction": np.array([1.0, 0.8, 0.2, 0.2, 0.1]),
+           "jammed": np.array([0, 0, 0, 0, 1])}
+    assert campaign._unrelaxed_jamming(log, 1e-4) == {"packing_fraction": log["packing_fraction"][2],
+                                                      "relaxed": False, "cycles_to_relaxed_jamming": 2}
+    assert campaign._unrelaxed_jamming({**log, "jammed": np.zeros(5)}, 1e-4)["cycles_to_relaxed_jamming"] is None
+    assert campaign._unrelaxed_jamming(log, 1e-3) == {}
