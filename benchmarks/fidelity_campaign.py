@@ -13,6 +13,7 @@ contributions), into ``docs/fidelity.json`` under its cell, with the cell's full
     python benchmarks/fidelity_campaign.py work --commit     # the PLAN in order; one per core, on any machine
     python benchmarks/fidelity_campaign.py report            # docs/fidelity.md from the records alone
     python benchmarks/fidelity_campaign.py list              # the cells and their commands
+    python benchmarks/fidelity_campaign.py status            # the PLAN's progress and every sample in flight
 
 Run it below interactive work, as README's scaling section says (setsid + autogroup + nice).
 """
@@ -140,6 +141,17 @@ PLAN = (
 )
 
 
+def _held(lock: Path) -> bool:
+    """Whether a process holds ``lock`` (a sample's or a cell's flock) now."""
+    with open(lock) as probe:
+        try:
+            fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(probe, fcntl.LOCK_UN)
+        return False
+
+
 @contextlib.contextmanager
 def _claim(cell: str):
     """Yields True while this process holds the cell (a flock on runs/fidelity/.<cell>.claim, and none of its samples
@@ -151,14 +163,7 @@ def _claim(cell: str):
         except BlockingIOError:
             yield False
             return
-        for lock_path in (RUNS / cell).glob("*/sample_*.lock"):
-            with open(lock_path) as probe:
-                try:
-                    fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except BlockingIOError:
-                    yield False
-                    return
-        yield True
+        yield not any(_held(lock) for lock in (RUNS / cell).glob("*/sample_*.lock"))
 
 
 def work(commit: bool) -> None:
@@ -182,6 +187,29 @@ def run_and_record(cell: str, samples: int, protocol: str | None, commit: bool) 
     report()
     if commit:
         commit_records(f"docs/fidelity.json: record {cell}" + (f" ({protocol})" if protocol else ""))
+
+
+def status() -> list[str]:
+    """The PLAN's items with their recorded sample counts (the next one to run marked), then every sample in flight
+    under runs/fidelity (a progress file and no finished record): held by a process now or idle (resumable), its
+    cycle, φ and P at its last progress report, and whether it has jammed."""
+    lines, next_marked = [], False
+    for cell, protocol, samples in PLAN:
+        done = sum(1 for p, _ in recorded(cell) if p == protocol)
+        locks = [RUNS / f".{cell}.claim", *(RUNS / cell / protocol).glob("sample_*.lock")]
+        held = any(lock.exists() and _held(lock) for lock in locks)
+        mark = "running" if held else ""
+        if done < samples and not held and not next_marked:
+            mark, next_marked = "next", True
+        lines.append(f"{cell} {protocol}: {min(done, samples)}/{samples} recorded {mark}".rstrip())
+    for path in sorted(RUNS.glob("*/*/sample_*.progress.json")):
+        row = json.loads(path.read_text())
+        lock = path.with_name(path.name.replace(".progress.json", ".lock"))
+        state = "held" if lock.exists() and _held(lock) else "idle"
+        lines.append(f"  {path.parent.parent.name}/{path.parent.name}/{lock.stem} ({state}): cycle {row['cycle']}, "
+                     f"φ {row['packing_fraction']:.4f}, P {row['pressure']:.3g}, "
+                     f"{'jammed' if row['jammed'] else 'not jammed'}")
+    return lines
 
 
 REGIMES = ("gas (φ < 0.75)", "dense gas (φ < φ_J − 0.01)", "fragile (the last 0.01 before jamming)", "jammed")
@@ -658,6 +686,7 @@ def main(argv=None) -> int:
     sub.add_parser("record")
     sub.add_parser("report")
     sub.add_parser("list")
+    sub.add_parser("status", help="the PLAN's progress and every sample in flight")
     a = ap.parse_args(argv)
     if a.what == "run":
         run(a.cell, a.samples, a.protocol)
@@ -670,6 +699,8 @@ def main(argv=None) -> int:
         print(report())
     elif a.what == "record":
         record()
+    elif a.what == "status":
+        print("\n".join(status()))
     else:
         for cell, c in CELLS.items():
             print(cell, json.dumps(c["model"]))

@@ -77,6 +77,27 @@ def test_a_cell_is_claimed_by_one_process_and_never_while_another_runs_its_sampl
         assert mine
 
 
+def test_status_marks_the_running_and_the_next_plan_items_and_lists_samples_in_flight(campaign, tmp_path,
+                                                                                    monkeypatch):
+    import fcntl
+    import json
+
+    monkeypatch.setattr(campaign, "RUNS", tmp_path)
+    monkeypatch.setattr(campaign, "RECORDS", tmp_path / "none.json")  # nothing recorded
+    (first, protocol, _), (second, *_), *_ = campaign.PLAN
+    folder = tmp_path / first / protocol
+    folder.mkdir(parents=True)
+    progress = {"cycle": 7, "packing_fraction": 0.8123, "pressure": 2.5e-5, "jammed": False}
+    (folder / "sample_000.progress.json").write_text(json.dumps(progress))
+    with open(folder / "sample_000.lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        lines = campaign.status()
+        assert lines[0].endswith("0/1 recorded running") and lines[1].endswith("recorded next")
+        assert lines[-1] == (f"  {first}/{protocol}/sample_000 (held): cycle 7, φ 0.8123, P 2.5e-05, not jammed")
+    lines = campaign.status()  # released: resumable, and the first item is next again
+    assert lines[0].endswith("0/1 recorded next") and lines[-1].startswith(f"  {first}/{protocol}/sample_000 (idle)")
+
+
 def test_the_plan_names_cells_and_protocols(campaign):
     for cell, protocol, samples in campaign.PLAN:
         assert cell in campaign.CELLS and protocol in js.scaling.PROTOCOL_NAMES and samples >= 1
