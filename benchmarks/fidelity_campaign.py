@@ -66,15 +66,17 @@ MODELS = {
 MODEL_DT = {"mu1-e0.3-kn2e6": scaling.DT / 10 ** 0.5}
 # protocol variants (a suffix of the cell name), each a departure from the seed's NVE until jamming, then the paper's
 # NVE: "vd10" damps every velocity at γ = 10 (a cold dilute phase: with it, contacts survive below jamming, issue 30;
-# about 20× the MD steps per gas cycle); "quench" sets every velocity and spin to zero after each relaxation, so
-# that each cycle starts at rest as a minimiser's does (no extra MD steps)
+# about 20× the MD steps per gas cycle); "vd1" at γ = 1, whose creep is 10× faster (under vd10 the μ 1 network
+# needs 1.9e7 MD steps to relax at a fixed box, 9.6× the cap: docs/calibration.md); "quench" sets every velocity and
+# spin to zero after each relaxation, so that each cycle starts at rest as a minimiser's does (no extra MD steps)
 VARIANTS = {"": {}, "-vd10": {"viscous_damping": 10.0, "viscous_damping_until_jamming": True},
+            "-vd1": {"viscous_damping": 1.0, "viscous_damping_until_jamming": True},
             "-quench": {"quench_until_jamming": True}}
 CELLS = {f"n{n}-{rung}-{name}{suffix}": {"n": n, "rung": rung, "model": model, "dt": MODEL_DT.get(name, scaling.DT),
                                          "compress": variant}
          for n in (200, 400) for rung in ("paper",) for name, model in MODELS.items()
          for suffix, variant in VARIANTS.items()
-         if suffix != "-vd10" or name.startswith("mu1-") or name == "mu0-visco"}
+         if not suffix.startswith("-vd") or name.startswith("mu1-") or name == "mu0-visco"}
 
 
 def specs(cell: str, samples: int, protocols=scaling.PROTOCOL_NAMES) -> list:
@@ -123,6 +125,8 @@ PLAN = (
     ("n200-paper-mu0.1-visco", "frictional", 2),
     ("n200-paper-mu0.5-e0.3", "frictional", 2),
     ("n200-paper-mu0.1-e0.3", "frictional", 2),
+    # the global damping 10× weaker: does the network still form, and do its relaxations end within the cap?
+    ("n200-paper-mu1-visco-vd1", "frictional", 1),
     # vd10 at μ 0, its control (do the clusters need friction?), after item 3: from φ 0.81 on its relaxations near
     # the 2e6 cap, about 3 core-hours to its jamming
     ("n200-paper-mu0-visco-vd10", "frictional", 1),
@@ -446,6 +450,8 @@ LEVERS = (
      "n200-paper-mu1-visco-quench/frictional"),
     ("viscous damping 10 until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
      "n200-paper-mu1-visco-vd10/frictional"),
+    ("viscous damping 10 → 1 until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco-vd10/frictional",
+     "n200-paper-mu1-visco-vd1/frictional"),
     ("γ_t 0 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-gt0/frictional"),
     ("k_n 2e5 → 2e4 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-kn2e4/frictional"),
     ("k_n 2e5 → 2e6, dt 1e-4 → 3.2e-5 (e 0.3, μ 1)", "n200-paper-mu1-e0.3/frictional",
@@ -564,9 +570,10 @@ def report() -> Path:
     φ, the dilute phase and the cost of a sample, from the records alone (docs/fidelity.json, and docs/scaling.json
     for the levers that compare with its cells)."""
     data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"cells": {}}
-    families = {"visco": "viscoelastic, γ_n 5e4", "e0.3": "coeff_restitution, e 0.3",
-                "visco-quench": "viscoelastic, quenched until jamming",
-                "visco-vd10": "viscoelastic, viscous damping 10 until jamming"}
+    every_family = {"visco": "viscoelastic, γ_n 5e4", "e0.3": "coeff_restitution, e 0.3",
+                    "visco-quench": "viscoelastic, quenched until jamming",
+                    "visco-vd10": "viscoelastic, viscous damping 10 until jamming",
+                    "visco-vd1": "viscoelastic, viscous damping 1 until jamming"}
     lines = ["# The fidelity campaign: φ_J(μ) on the paper's rung", "",
              "Frictional protocol, the paper's rung (strain step 2e-5, every |F|, |τ| < 1e-7, P = 72), dt 1e-4, "
              "k_n 2e5, the scaling preset's dilute start (φ 0.5, master seed 1). φ_J: the first relaxed state with P > 1e-4. "
@@ -574,6 +581,8 @@ def report() -> Path:
              "one sample on one core of a 2-core machine shared with other work (niced). Every number comes from "
              "the per-sample records in `docs/fidelity.json` (`python benchmarks/fidelity_campaign.py report`).", ""]
     for n in sorted({c["n"] for c in CELLS.values()}):
+        families = {fam: name for fam, name in every_family.items()  # the columns of the families recorded at N
+                    if any(_cell_samples(f"n{n}-paper-mu{mu:g}-{fam}/frictional", data) for mu in SILBERT_PHI_J)}
         rows = []
         for mu in (0.0, 0.1, 0.5, 1.0, 10.0):
             cells = {fam: f"n{n}-paper-mu{mu:g}-{fam}" for fam in families}
