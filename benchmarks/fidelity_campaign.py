@@ -14,6 +14,7 @@ contributions), into ``docs/fidelity.json`` under its cell, with the cell's full
     python benchmarks/fidelity_campaign.py report            # docs/fidelity.md from the records alone
     python benchmarks/fidelity_campaign.py list              # the cells and their commands
     python benchmarks/fidelity_campaign.py status            # the PLAN's progress and every sample in flight
+    python benchmarks/fidelity_campaign.py seed CELL SOURCE_CELL CKPT  # start from a checkpoint where the runs agree
 
 Run it below interactive work, as README's scaling section says (setsid + autogroup + nice).
 """
@@ -68,9 +69,12 @@ MODEL_DT = {"mu1-e0.3-kn2e6": scaling.DT / 10 ** 0.5}
 # NVE: "vd10" damps every velocity at γ = 10 (a cold dilute phase: with it, contacts survive below jamming, issue 30;
 # about 20× the MD steps per gas cycle); "vd1" at γ = 1, whose creep is 10× faster (under vd10 the μ 1 network
 # needs 1.9e7 MD steps to relax at a fixed box, 9.6× the cap: docs/calibration.md); "quench" sets every velocity and
-# spin to zero after each relaxation, so that each cycle starts at rest as a minimiser's does (no extra MD steps)
+# spin to zero after each relaxation, so that each cycle starts at rest as a minimiser's does (no extra MD steps);
+# "vd10c1": γ = 10, then 1 from the first relaxation that stops at the cap (creep_damping): the γ 10 gas is cold
+# enough to build the network, and at γ 1 the gas stays hot, but the network relaxes 10× sooner, to the same state
 VARIANTS = {"": {}, "-vd10": {"viscous_damping": 10.0, "viscous_damping_until_jamming": True},
             "-vd1": {"viscous_damping": 1.0, "viscous_damping_until_jamming": True},
+            "-vd10c1": {"viscous_damping": 10.0, "viscous_damping_until_jamming": True, "creep_damping": 1.0},
             "-quench": {"quench_until_jamming": True}}
 CELLS = {f"n{n}-{rung}-{name}{suffix}": {"n": n, "rung": rung, "model": model, "dt": MODEL_DT.get(name, scaling.DT),
                                          "compress": variant}
@@ -115,6 +119,10 @@ def run(cell: str, samples: int, protocol: str | None) -> None:
 
 # the campaign's order of work (issue 30): (cell, protocol, samples), first things first; `work` takes it in order
 PLAN = (
+    # the γ 10 network relaxed at γ 1 from its first capped relaxation, and its μ 0 control (both seeded from the
+    # vd10 cells' checkpoints before their first capped relaxation: `seed`)
+    ("n200-paper-mu1-visco-vd10c1", "frictional", 1),
+    ("n200-paper-mu0-visco-vd10c1", "frictional", 1),
     ("n200-paper-mu1-visco-vd10", "frictional", 1),  # the colder, overdamped dilute phase: clusters persist
     ("n200-paper-mu1-visco", "frictional", 2),  # item 3's errors, from μ 1 and μ 0 of both families on
     ("n200-paper-mu1-e0.9", "frictional", 1),
@@ -143,6 +151,38 @@ PLAN = (
     ("n200-paper-mu10-visco", "frictional", 1),
     ("n200-paper-mu10-e0.3", "frictional", 1),
 )
+
+
+def seed(cell: str, source_cell: str, checkpoint: Path, protocol: str = "frictional", index: int = 0) -> Path:
+    """Start sample ``index`` of ``cell`` from ``checkpoint``, a checkpoint of the same sample of ``source_cell``,
+    where the two runs are the same so far, bit for bit: the same model and start, settings that differ only in
+    ``creep_damping``, and no relaxation in the checkpoint's log that stopped at the cap (where creep_damping would
+    have acted). The copy carries ``cell``'s settings; ``run``/``work`` resume it. Refuses in one line otherwise."""
+    import h5py
+
+    from jamstress.ensemble import sample_start
+    from jamstress.protocols import CompressSettings
+
+    mine, theirs = (sample_start(specs(c, index + 1, (protocol,))[0], index)[1] for c in (cell, source_cell))
+    if CELLS[cell]["model"] != CELLS[source_cell]["model"] or CELLS[cell]["n"] != CELLS[source_cell]["n"]:
+        raise SystemExit(f"error: {cell} and {source_cell} differ in model or N")
+    if mine.model_copy(update={"creep_damping": None}) != theirs.model_copy(update={"creep_damping": None}):
+        raise SystemExit(f"error: {cell} and {source_cell} differ in more than creep_damping")
+    target = sample_paths(RUNS / cell, protocol, index)
+    if target["file"].exists() or target["checkpoint"].exists():
+        raise SystemExit(f"error: {target['checkpoint']}: sample {index} of {cell} has begun already")
+    with h5py.File(checkpoint, "r") as f:
+        if CompressSettings.model_validate_json(f["protocol"].attrs["settings"]) != theirs:
+            raise SystemExit(f"error: {checkpoint}: not sample {index} of {source_cell} ({protocol})")
+        if not np.all(f["compression_log/converged"][:]):
+            raise SystemExit(f"error: {checkpoint}: a relaxation stopped at the cap; the runs part there")
+    target["checkpoint"].parent.mkdir(parents=True, exist_ok=True)
+    tmp = target["checkpoint"].with_name(f".{target['checkpoint'].name}.{os.getpid()}.tmp")
+    tmp.write_bytes(Path(checkpoint).read_bytes())
+    with h5py.File(tmp, "r+") as f:
+        f["protocol"].attrs["settings"] = mine.model_dump_json()
+    os.replace(tmp, target["checkpoint"])
+    return target["checkpoint"]
 
 
 def _held(lock: Path) -> bool:
@@ -450,6 +490,8 @@ LEVERS = (
      "n200-paper-mu1-visco-quench/frictional"),
     ("viscous damping 10 until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional",
      "n200-paper-mu1-visco-vd10/frictional"),
+    ("viscous damping 10, then 1 from the first capped relaxation (viscoelastic, μ 1)",
+     "n200-paper-mu1-visco-vd10/frictional", "n200-paper-mu1-visco-vd10c1/frictional"),
     ("viscous damping 10 → 1 until jamming (viscoelastic, μ 1)", "n200-paper-mu1-visco-vd10/frictional",
      "n200-paper-mu1-visco-vd1/frictional"),
     ("γ_t 0 (viscoelastic, μ 1)", "n200-paper-mu1-visco/frictional", "n200-paper-mu1-visco-gt0/frictional"),
@@ -573,7 +615,9 @@ def report() -> Path:
     every_family = {"visco": "viscoelastic, γ_n 5e4", "e0.3": "coeff_restitution, e 0.3",
                     "visco-quench": "viscoelastic, quenched until jamming",
                     "visco-vd10": "viscoelastic, viscous damping 10 until jamming",
-                    "visco-vd1": "viscoelastic, viscous damping 1 until jamming"}
+                    "visco-vd1": "viscoelastic, viscous damping 1 until jamming",
+                    "visco-vd10c1": "viscoelastic, viscous damping 10, then 1 from the first capped relaxation, "
+                                    "until jamming"}
     lines = ["# The fidelity campaign: φ_J(μ) on the paper's rung", "",
              "Frictional protocol, the paper's rung (strain step 2e-5, every |F|, |τ| < 1e-7, P = 72), dt 1e-4, "
              "k_n 2e5, the scaling preset's dilute start (φ 0.5, master seed 1). φ_J: the first relaxed state with P > 1e-4. "
@@ -696,6 +740,12 @@ def main(argv=None) -> int:
     sub.add_parser("report")
     sub.add_parser("list")
     sub.add_parser("status", help="the PLAN's progress and every sample in flight")
+    sd = sub.add_parser("seed", help="start a cell's sample from another cell's checkpoint where their runs agree")
+    sd.add_argument("cell", choices=sorted(CELLS))
+    sd.add_argument("source_cell", choices=sorted(CELLS))
+    sd.add_argument("checkpoint", type=Path)
+    sd.add_argument("--protocol", choices=scaling.PROTOCOL_NAMES, default="frictional")
+    sd.add_argument("--index", type=int, default=0)
     a = ap.parse_args(argv)
     if a.what == "run":
         run(a.cell, a.samples, a.protocol)
@@ -710,6 +760,8 @@ def main(argv=None) -> int:
         record()
     elif a.what == "status":
         print("\n".join(status()))
+    elif a.what == "seed":
+        print(seed(a.cell, a.source_cell, a.checkpoint, a.protocol, a.index))
     else:
         for cell, c in CELLS.items():
             print(cell, json.dumps(c["model"]))

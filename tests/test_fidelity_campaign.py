@@ -143,3 +143,33 @@ def test_unrelaxed_jamming_counts_a_capped_state_only_with_a_backbone(campaign):
                                                       "relaxed": False, "cycles_to_relaxed_jamming": 2}
     assert campaign._unrelaxed_jamming({**log, "jammed": np.zeros(5)}, 1e-4)["cycles_to_relaxed_jamming"] is None
     assert campaign._unrelaxed_jamming(log, 1e-3) == {}
+
+
+def test_seed_copies_a_checkpoint_only_where_the_two_cells_runs_agree(campaign, tmp_path, monkeypatch):
+    import h5py
+    from jamstress.ensemble import sample_start
+
+    monkeypatch.setattr(campaign, "RUNS", tmp_path / "runs")
+    cell, source = "n200-paper-mu1-visco-vd10c1", "n200-paper-mu1-visco-vd10"
+    theirs = sample_start(campaign.specs(source, 1, ("frictional",))[0], 0)[1]
+
+    def checkpoint(name, settings, converged):
+        path = tmp_path / name
+        with h5py.File(path, "w") as f:
+            f.create_group("protocol").attrs["settings"] = settings.model_dump_json()
+            f.create_dataset("compression_log/converged", data=np.array(converged))
+        return path
+
+    with pytest.raises(SystemExit, match="a relaxation stopped at the cap"):
+        campaign.seed(cell, source, checkpoint("capped.h5", theirs, [True, False]))
+    with pytest.raises(SystemExit, match="not sample 0 of"):
+        campaign.seed(cell, source, checkpoint("other.h5", theirs.model_copy(update={"seed": 7}), [True]))
+    with pytest.raises(SystemExit, match="differ in more than creep_damping"):
+        campaign.seed(cell, "n200-paper-mu1-visco-vd1", checkpoint("vd1.h5", theirs, [True]))
+    target = campaign.seed(cell, source, checkpoint("good.h5", theirs, [True, True]))
+    with h5py.File(target) as f:
+        settings = js.CompressSettings.model_validate_json(f["protocol"].attrs["settings"])
+    assert settings == theirs.model_copy(update={"creep_damping": 1.0})
+    assert target == campaign.sample_paths(tmp_path / "runs" / cell, "frictional", 0)["checkpoint"]
+    with pytest.raises(SystemExit, match="has begun already"):
+        campaign.seed(cell, source, checkpoint("again.h5", theirs, [True]))

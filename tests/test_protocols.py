@@ -235,3 +235,28 @@ def test_viscous_damping_until_jamming_switches_off_exactly_at_jamming():
     assert runner.sim.viscous_damping == 0.0 and switched.summary["relaxed"]
     with pytest.raises(js.JamstressError, match=r"^viscous_damping_until_jamming = True: needs a viscous_damping > 0"):
         js.compress(start, js.HertzMindlin(), "frictional", viscous_damping_until_jamming=True, **FAST)
+
+
+def test_creep_damping_takes_over_at_the_first_capped_relaxation_and_resumes_bitwise(tmp_path):
+    """The strongly damped dilute phase, then a weaker rate from the first relaxation that stops at the cap: the
+    log follows the run damped throughout up to that cycle and leaves it after; a run interrupted after the
+    switch resumes to the same bits. Without a damping to replace it is a one-line error."""
+    start = _start(n=32, seed=5)
+    options = dict(FAST, viscous_damping=10.0, viscous_damping_until_jamming=True, max_relax_steps=400,
+                   final_relax_steps=10**6)
+    damped = js.compress(start, js.HertzMindlin(mu=1.0), "frictional", **options)
+    settings = js.CompressSettings(**options, creep_damping=1.0)
+    crept = js.compress(start, js.HertzMindlin(mu=1.0), "frictional", **options, creep_damping=1.0)
+    capped = np.flatnonzero(~np.asarray(damped.log["converged"], dtype=bool))
+    k = int(damped.log["cycle"][capped[0]])
+    assert crept.summary["creep"] == {"packing_fraction": damped.log["packing_fraction"][capped[0]], "cycle": k}
+    assert k < crept.summary["jamming"]["cycle"]
+    assert np.array_equal(crept.log["pressure"][:k], damped.log["pressure"][:k])
+    assert not np.array_equal(crept.log["md_steps"][k:k + 3], damped.log["md_steps"][k:k + 3])
+    part = js.Compressor(start, js.HertzMindlin(mu=1.0), settings, checkpoint=tmp_path / "ck.h5")
+    assert part.run(stop_after_cycles=k + 2) is None and part.creep["cycle"] == k
+    resumed = js.resume_compress(tmp_path / "ck.h5")
+    assert resumed.packing.positions.tobytes() == crept.packing.positions.tobytes()
+    assert resumed.summary["creep"] == crept.summary["creep"]
+    with pytest.raises(js.JamstressError, match=r"^creep_damping = 1.0: needs a viscous_damping > 0 to replace"):
+        js.compress(start, js.HertzMindlin(), "frictional", creep_damping=1.0, **FAST)

@@ -12,8 +12,9 @@ the relaxed overshoot is kept, so the final P is never below the tolerance band 
 ``on_target`` says which). Summary ``relaxed`` says whether the final state met ``force_tol``;
 it does not when its relaxation hit ``final_relax_steps`` or dt is too large for the damping, and
 ``run`` then warns. ``viscous_damping`` > 0 adds velocity damping (a parameter; the paper's protocol
-is pure NVE); ``quench_until_jamming`` sets every velocity and spin to zero after each relaxation before
-jamming (a departure too: a dilute phase that cannot heat).
+is pure NVE); ``creep_damping`` replaces that rate from the first relaxation before jamming that reaches
+``max_relax_steps`` (summary ``creep``: where); ``quench_until_jamming`` sets every velocity and spin to zero
+after each relaxation before jamming (a departure too: a dilute phase that cannot heat).
 
 Protocols:
 - "frictional": μ throughout.
@@ -79,6 +80,10 @@ class CompressSettings(BaseModel):
     viscous_damping_until_jamming: bool = Field(False, description="switch viscous_damping off at jamming: a cold "
                                                 "dilute phase, then the paper's NVE (a departure from the seed's "
                                                 "protocol, which is NVE throughout)")
+    creep_damping: float | None = Field(None, gt=0, description="from the first relaxation before jamming that "
+                                        "stops at max_relax_steps, viscous_damping becomes this rate (1/time): a "
+                                        "network formed in a strongly damped dilute phase then creeps faster to its "
+                                        "relaxed states (issue 30; a departure from the seed's protocol)")
     quench_until_jamming: bool = Field(False, description="set every velocity and spin to zero after each cycle's "
                                        "relaxation until jamming (LAMMPS velocity all set 0 0 0 and set group all "
                                        "omega 0 0 0): each cycle starts at rest, as a minimiser's does, so the dilute "
@@ -88,6 +93,8 @@ class CompressSettings(BaseModel):
     def _damping_to_switch_off(self):
         if self.viscous_damping_until_jamming and self.viscous_damping == 0.0:
             raise fail("viscous_damping_until_jamming", True, "needs a viscous_damping > 0 to switch off")
+        if self.creep_damping is not None and self.viscous_damping == 0.0:
+            raise fail("creep_damping", self.creep_damping, "needs a viscous_damping > 0 to replace")
         return self
 
 
@@ -97,6 +104,8 @@ def check_settings_on(backend: str, settings: CompressSettings, field: str = "")
     prefix = f"{field}." if field else ""
     if settings.viscous_damping != 0.0:
         b.require("viscous_damping", f"{prefix}viscous_damping", settings.viscous_damping)
+    if settings.creep_damping is not None:
+        b.require("viscous_damping", f"{prefix}creep_damping", settings.creep_damping)
     if settings.quench_until_jamming:
         b.require("quench", f"{prefix}quench_until_jamming", settings.quench_until_jamming)
     if settings.final_relax_steps is not None:
@@ -204,15 +213,18 @@ class Compressor(protocol_run.CycleProtocol):
         self.jamming = {}  # packing_fraction, cycle, pressure at jamming
         self.phase = "compress"
         self.settle_iterations = 0
+        self.creep = {}  # packing_fraction, cycle where creep_damping took over
 
     def _state(self) -> dict:
         return {"cycle": self.cycle, "phase": self.phase, "jammed": self.jammed, "jamming": dict(self.jamming),
-                "settle_iterations": self.settle_iterations, "rng": self.rng.bit_generator.state}
+                "settle_iterations": self.settle_iterations, "rng": self.rng.bit_generator.state,
+                "creep": dict(self.creep)}
 
     def _set_state(self, state: dict) -> None:
         self.cycle, self.phase, self.jammed = state["cycle"], state["phase"], state["jammed"]
         self.jamming, self.settle_iterations = dict(state["jamming"]), state["settle_iterations"]
         self.rng.bit_generator.state = state["rng"]
+        self.creep = dict(state.get("creep", {}))  # checkpoints from before creep_damping have none
 
     def _progress_extra(self) -> dict:
         """The target, the strain step, the phase and the settling tries."""
@@ -247,6 +259,9 @@ class Compressor(protocol_run.CycleProtocol):
         self.cycle += 1
         row = self._record(1 + steps, converged)
         self._check_jamming(row)
+        if s.creep_damping is not None and not converged and not self.jammed and not self.creep:
+            self.engine.set_viscous_damping(s.creep_damping)
+            self.creep = {"packing_fraction": row["packing_fraction"], "cycle": self.cycle}
         if s.quench_until_jamming and not self.jammed:
             self.engine.quench()  # after the row: the log keeps the relaxed state's kinetic energy
         return row
@@ -344,6 +359,8 @@ class Compressor(protocol_run.CycleProtocol):
                                    wall_time_s=self.elapsed, jamming=self.jamming, velocities=packing.velocities,
                                    omegas=packing.omegas)
         summary.update(self.engine.summary_extra())
+        if self.settings.creep_damping is not None:
+            summary["creep"] = dict(self.creep)
         return compression_result(packing, self.model, self.settings, self.log, summary)
 
 
