@@ -401,6 +401,45 @@ def _record_unlocked() -> None:
     os.replace(tmp, RECORDS)
 
 
+def record_probe(name: str, path: Path, source: str, command: str) -> dict:
+    """A finished run outside the cells (a branch of a cell's checkpoint, say) into docs/fidelity.json's "probes"
+    under ``name``: the per-sample record and log summaries of the cells, what it started from (``source``) and the
+    command that reruns it (``command``)."""
+    from jamstress import Packing
+
+    packing = Packing.load(path)
+    summary, settings = packing.metadata["compression"], packing.metadata["settings"]
+    parts = scaling.sample_contributions(packing, scaling.analysis_parameters(len(packing.radii)))
+    with open(RECORDS.with_name(f".{RECORDS.name}.lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"version": 1, "cells": {}}
+        rec = {"source": source, "command": command, "n": len(packing.radii), "compress": settings, "file": str(path),
+               **scaling.summary_numbers(summary, parts["vp"]["mean"]), **parts,
+               **log_summaries(path, settings["jamming_pressure"])}
+        data.setdefault("probes", {})[name] = rec
+        tmp = RECORDS.with_name(f".{RECORDS.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(data, indent=1) + "\n")
+        os.replace(tmp, RECORDS)
+    return rec
+
+
+def _probes(data: dict) -> list:
+    """Lines of the report's table of probes (docs/fidelity.json "probes")."""
+    probes = data.get("probes", {})
+    if not probes:
+        return []
+    lines = ["", "## Probes", "",
+             "Runs outside the cells, each from a cell's checkpoint; their records are in docs/fidelity.json "
+             "(\"probes\"), with the command that reruns them.", "",
+             "| probe | N | from | φ_J | φ at P = 72 | Z at P = 72 | Z at φ_J | MD steps | command |", "|" + "---|" * 9]
+    for name, r in sorted(probes.items()):
+        at_jamming = r.get("at_jamming", {}).get("z_mechanical")
+        lines.append(f"| {name} | {r['n']} | {r['source']} | {_mean_err([r['jamming_packing_fraction']])} "
+                     f"| {r['packing_fraction']:.4f} | {r['z_mechanical']:.3f} "
+                     f"| {'—' if at_jamming is None else f'{at_jamming:.3f}'} | {r['md_steps']:.3g} | `{r['command']}` |")
+    return lines
+
+
 # Silbert, Soft Matter 6, 2918 (2010), Table I, 2D, as transcribed in a third-party repository (issue 30)
 SILBERT_PHI_J = {0.0: 0.843, 0.1: 0.836, 0.2: 0.827, 0.5: 0.801, 1.0: 0.779, 10.0: 0.767}
 REPORT = Path("docs/fidelity.md")
@@ -692,7 +731,7 @@ def report() -> Path:
         for e in entries:
             rec = list(e["samples"].values())
             change = {k: v for k, v in e["compress"].items() if k in ("viscous_damping", "viscous_damping_until_jamming",
-                                                                      "quench_until_jamming") and v}
+                                                                      "creep_damping", "quench_until_jamming") and v}
             if e["compress"]["dt"] != scaling.DT:
                 change["dt"] = e["compress"]["dt"]
             lines.append(f"| {e['cell']} | {e['protocol']} | {json.dumps(e['model'])} | {json.dumps(change) if change else '—'} "
@@ -702,6 +741,7 @@ def report() -> Path:
                          f"| {_mean_err([r['z_mechanical'] for r in rec])} "
                          f"| {_mean_err([r.get('at_jamming', {}).get('z_mechanical') for r in rec])} "
                          f"| {np.mean([r['md_steps'] for r in rec]):.3g} | {np.mean([r['wall_time_s'] for r in rec]) / 60:.0f} |")
+    lines += _probes(data)
     REPORT.write_text("\n".join(lines) + "\n")
     return REPORT
 
@@ -740,6 +780,11 @@ def main(argv=None) -> int:
     sub.add_parser("report")
     sub.add_parser("list")
     sub.add_parser("status", help="the PLAN's progress and every sample in flight")
+    pr = sub.add_parser("probe", help="record a finished run outside the cells (docs/fidelity.json \"probes\")")
+    pr.add_argument("name")
+    pr.add_argument("path", type=Path, help="its result file (.h5)")
+    pr.add_argument("--source", required=True, help="what it started from (a cell's checkpoint and its commit)")
+    pr.add_argument("--command", required=True, help="the command that reruns it")
     sd = sub.add_parser("seed", help="start a cell's sample from another cell's checkpoint where their runs agree")
     sd.add_argument("cell", choices=sorted(CELLS))
     sd.add_argument("source_cell", choices=sorted(CELLS))
@@ -760,6 +805,9 @@ def main(argv=None) -> int:
         record()
     elif a.what == "status":
         print("\n".join(status()))
+    elif a.what == "probe":
+        rec = record_probe(a.name, a.path, a.source, a.command)
+        print(f"{a.name}: φ {rec['packing_fraction']:.4f}, φ_J {rec['jamming_packing_fraction']}")
     elif a.what == "seed":
         print(seed(a.cell, a.source_cell, a.checkpoint, a.protocol, a.index))
     else:

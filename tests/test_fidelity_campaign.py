@@ -173,3 +173,20 @@ def test_seed_copies_a_checkpoint_only_where_the_two_cells_runs_agree(campaign, 
     assert target == campaign.sample_paths(tmp_path / "runs" / cell, "frictional", 0)["checkpoint"]
     with pytest.raises(SystemExit, match="has begun already"):
         campaign.seed(cell, source, checkpoint("again.h5", theirs, [True]))
+
+
+def test_a_probe_is_recorded_beside_the_cells_and_reported(campaign, tmp_path, monkeypatch):
+    import json
+
+    monkeypatch.setattr(campaign, "RECORDS", tmp_path / "fidelity.json")
+    start = js.Packing.random(n=48, packing_fraction=0.55, seed=2)
+    res = js.compress(start, js.HertzMindlin(mu=1.0), "frictional", strain_step=2e-3, target_pressure=2.0)
+    path = res.save(tmp_path / "probe.h5")
+    rec = campaign.record_probe("a-probe", path, source="a cell's checkpoint", command="python rerun.py")
+    stored = json.loads((tmp_path / "fidelity.json").read_text())["probes"]["a-probe"]
+    assert stored == json.loads(json.dumps(rec))
+    assert rec["packing_fraction"] == res.summary["packing_fraction"] and rec["n"] == 48
+    assert rec["jamming_packing_fraction"] == res.summary["jamming"]["packing_fraction"]
+    assert rec["at_jamming"]["pressure"] > 1e-4
+    row = next(line for line in campaign._probes({"probes": {"a-probe": stored}}) if line.startswith("| a-probe"))
+    assert f"{res.summary['packing_fraction']:.4f}" in row and "`python rerun.py`" in row
