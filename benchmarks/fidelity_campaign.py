@@ -161,7 +161,7 @@ def seed(cell: str, source_cell: str, checkpoint: Path, protocol: str = "frictio
     import h5py
 
     from jamstress.ensemble import sample_start
-    from jamstress.protocols import CompressSettings
+    from jamstress.protocols import CompressSettings, branch_checkpoint
 
     mine, theirs = (sample_start(specs(c, index + 1, (protocol,))[0], index)[1] for c in (cell, source_cell))
     if CELLS[cell]["model"] != CELLS[source_cell]["model"] or CELLS[cell]["n"] != CELLS[source_cell]["n"]:
@@ -176,13 +176,7 @@ def seed(cell: str, source_cell: str, checkpoint: Path, protocol: str = "frictio
             raise SystemExit(f"error: {checkpoint}: not sample {index} of {source_cell} ({protocol})")
         if not np.all(f["compression_log/converged"][:]):
             raise SystemExit(f"error: {checkpoint}: a relaxation stopped at the cap; the runs part there")
-    target["checkpoint"].parent.mkdir(parents=True, exist_ok=True)
-    tmp = target["checkpoint"].with_name(f".{target['checkpoint'].name}.{os.getpid()}.tmp")
-    tmp.write_bytes(Path(checkpoint).read_bytes())
-    with h5py.File(tmp, "r+") as f:
-        f["protocol"].attrs["settings"] = mine.model_dump_json()
-    os.replace(tmp, target["checkpoint"])
-    return target["checkpoint"]
+    return branch_checkpoint(checkpoint, target["checkpoint"], mine)
 
 
 def _held(lock: Path) -> bool:

@@ -13,9 +13,6 @@ network on at γ 1 (docs/calibration.md).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import shutil
 import time
 from pathlib import Path
 
@@ -23,23 +20,16 @@ import h5py
 
 
 def branch(source, target, viscous_damping: float) -> Path:
-    """Copy the checkpoint ``source`` to ``target`` (written to a temp file, then renamed) with its global damping
-    rate (1/time) set to ``viscous_damping``."""
-    source, target = Path(source), Path(target)
-    if not source.is_file():
-        raise SystemExit(f"error: {source}: no checkpoint there")
-    if viscous_damping < 0:
-        raise SystemExit(f"error: --viscous-damping must be ≥ 0, got {viscous_damping}")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    shutil.copyfile(source, tmp)
-    with h5py.File(tmp, "r+") as f:
-        settings = json.loads(f["protocol"].attrs["settings"])
-        settings["viscous_damping"] = float(viscous_damping)
-        f["protocol"].attrs["settings"] = json.dumps(settings, separators=(",", ":"))
-        f["engine"].attrs["viscous_damping"] = float(viscous_damping)
-    os.replace(tmp, target)
-    return target
+    """``target``: the checkpoint ``source`` with its global damping rate (1/time) set to ``viscous_damping``."""
+    from jamstress.errors import JamstressError
+    from jamstress.protocols import CompressSettings, branch_checkpoint, settings_from
+
+    if not Path(source).is_file():
+        raise JamstressError(f"{source}: no checkpoint there")
+    with h5py.File(source, "r") as f:
+        settings = CompressSettings.model_validate_json(f["protocol"].attrs["settings"])
+    return branch_checkpoint(source, target, settings_from(**{**settings.model_dump(),
+                                                              "viscous_damping": viscous_damping}))
 
 
 def main(argv=None) -> int:
@@ -73,8 +63,12 @@ def main(argv=None) -> int:
 if __name__ == "__main__":
     from jamstress.interrupts import Interrupted
 
+    from jamstress.errors import JamstressError
+
     try:
         raise SystemExit(main())
+    except JamstressError as error:
+        raise SystemExit(f"error: {error}")
     except Interrupted as stop:  # SIGINT / SIGTERM: the branch checkpointed; rerun with --resume to go on
         print(f"interrupted by {stop.name}: {stop.detail}; rerun with --resume to go on", flush=True)
         raise SystemExit(stop.exit_status)

@@ -146,6 +146,8 @@ def test_unrelaxed_jamming_counts_a_capped_state_only_with_a_backbone(campaign):
 
 
 def test_seed_copies_a_checkpoint_only_where_the_two_cells_runs_agree(campaign, tmp_path, monkeypatch):
+    import json
+
     import h5py
     from jamstress.ensemble import sample_start
 
@@ -156,7 +158,10 @@ def test_seed_copies_a_checkpoint_only_where_the_two_cells_runs_agree(campaign, 
     def checkpoint(name, settings, converged):
         path = tmp_path / name
         with h5py.File(path, "w") as f:
-            f.create_group("protocol").attrs["settings"] = settings.model_dump_json()
+            protocol = f.create_group("protocol")
+            protocol.attrs.update({"run": "compress", "settings": settings.model_dump_json(),
+                                   "state": json.dumps({"jammed": False})})
+            f.create_group("engine").attrs["viscous_damping"] = settings.viscous_damping
             f.create_dataset("compression_log/converged", data=np.array(converged))
         return path
 
@@ -169,6 +174,7 @@ def test_seed_copies_a_checkpoint_only_where_the_two_cells_runs_agree(campaign, 
     target = campaign.seed(cell, source, checkpoint("good.h5", theirs, [True, True]))
     with h5py.File(target) as f:
         settings = js.CompressSettings.model_validate_json(f["protocol"].attrs["settings"])
+        assert f["engine"].attrs["viscous_damping"] == 10.0  # γ 10 until the first capped relaxation
     assert settings == theirs.model_copy(update={"creep_damping": 1.0})
     assert target == campaign.sample_paths(tmp_path / "runs" / cell, "frictional", 0)["checkpoint"]
     with pytest.raises(SystemExit, match="has begun already"):

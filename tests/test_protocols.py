@@ -260,3 +260,15 @@ def test_creep_damping_takes_over_at_the_first_capped_relaxation_and_resumes_bit
     assert resumed.summary["creep"] == crept.summary["creep"]
     with pytest.raises(js.JamstressError, match=r"^creep_damping = 1.0: needs a viscous_damping > 0 to replace"):
         js.compress(start, js.HertzMindlin(), "frictional", creep_damping=1.0, **FAST)
+
+
+def test_a_branch_refuses_a_checkpoint_past_jamming(tmp_path):
+    start = _start(n=32, seed=5)
+    options = dict(FAST, target_pressure=50.0, viscous_damping=10.0, viscous_damping_until_jamming=True)
+    settings = js.CompressSettings(**options)
+    whole = js.compress(start, js.HertzMindlin(mu=1.0), "frictional", **options)
+    part = js.Compressor(start, js.HertzMindlin(mu=1.0), settings, checkpoint=tmp_path / "ck.h5")
+    assert part.run(stop_after_cycles=whole.summary["jamming"]["cycle"] + 1) is None and part.jammed
+    with pytest.raises(js.JamstressError, match="jammed or past its creep_damping switch"):
+        js.protocols.branch_checkpoint(tmp_path / "ck.h5", tmp_path / "b.ckpt.h5", settings)
+    assert not (tmp_path / "b.ckpt.h5").exists()

@@ -395,6 +395,36 @@ def resume_compress(checkpoint, *, checkpoint_interval: float = 300.0, progress=
     return _run_protocol(backend, ranks, None, checkpoint, checkpoint, checkpoint_interval, progress)
 
 
+def branch_checkpoint(source, target, settings: CompressSettings) -> Path:
+    """Copy the compress checkpoint ``source`` (state, cycle, RNG, log) to ``target`` with ``settings`` in place of
+    its own and the engine's global damping at ``settings.viscous_damping``; ``resume_compress(target)`` runs the
+    branch on. The source must be unjammed and its damping never changed by ``creep_damping``, so that its engine's
+    rate is its settings' and the branch's is the new settings'. Written to a temp file, then renamed."""
+    import json
+    import os
+    import shutil
+
+    import h5py
+
+    source, target = Path(source), Path(target)
+    if not source.is_file():
+        raise JamstressError(f"{source}: no checkpoint there")
+    with h5py.File(source, "r") as f:
+        if "protocol" not in f or f["protocol"].attrs.get("run") != "compress":
+            raise JamstressError(f"{source}: not a compress checkpoint")
+        state = json.loads(f["protocol"].attrs["state"])
+    if state["jammed"] or state.get("creep"):
+        raise JamstressError(f"{source}: jammed or past its creep_damping switch already; branch it before")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    shutil.copyfile(source, tmp)
+    with h5py.File(tmp, "r+") as f:
+        f["protocol"].attrs["settings"] = settings.model_dump_json()
+        f["engine"].attrs["viscous_damping"] = float(settings.viscous_damping)
+    os.replace(tmp, target)
+    return target
+
+
 def _run_protocol(backend: str, ranks: int, start: tuple | None, resume: Path | None, checkpoint,
                   checkpoint_interval: float, progress) -> CompressionResult:
     """``start`` (packing, model, settings) or ``resume`` (a checkpoint) on ``backend`` (``compress``)."""
