@@ -27,7 +27,6 @@ import fcntl
 import json
 
 import numpy as np
-import os
 import subprocess
 import sys
 import time
@@ -176,11 +175,13 @@ def seed(cell: str, source_cell: str, checkpoint: Path, protocol: str = "frictio
             raise SystemExit(f"error: {checkpoint}: not sample {index} of {source_cell} ({protocol})")
         if not np.all(f["compression_log/converged"][:]):
             raise SystemExit(f"error: {checkpoint}: a relaxation stopped at the cap; the runs part there")
-    return branch_checkpoint(checkpoint, target["checkpoint"], mine)
+    return branch_checkpoint(checkpoint, target["checkpoint"], creep_damping=mine.creep_damping)
 
 
 def _held(lock: Path) -> bool:
-    """Whether a process holds ``lock`` (a sample's or a cell's flock) now."""
+    """Whether a process holds ``lock`` (a sample's or a cell's flock) now; a missing one is not held."""
+    if not lock.exists():
+        return False
     with open(lock) as probe:
         try:
             fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -235,7 +236,7 @@ def status() -> list[str]:
     for cell, protocol, samples in PLAN:
         done = sum(1 for p, _ in recorded(cell) if p == protocol)
         locks = [RUNS / f".{cell}.claim", *(RUNS / cell / protocol).glob("sample_*.lock")]
-        held = any(lock.exists() and _held(lock) for lock in locks)
+        held = any(_held(lock) for lock in locks)
         mark = "running" if held else ""
         if done < samples and not held and not next_marked:
             mark, next_marked = "next", True
@@ -243,7 +244,7 @@ def status() -> list[str]:
     for path in sorted(RUNS.glob("*/*/sample_*.progress.json")):
         row = json.loads(path.read_text())
         lock = path.with_name(path.name.replace(".progress.json", ".lock"))
-        state = "held" if lock.exists() and _held(lock) else "idle"
+        state = "held" if _held(lock) else "idle"
         lines.append(f"  {path.parent.parent.name}/{path.parent.name}/{lock.stem} ({state}): cycle {row['cycle']}, "
                      f"φ {row['packing_fraction']:.4f}, P {row['pressure']:.3g}, "
                      f"{'jammed' if row['jammed'] else 'not jammed'}")
@@ -355,8 +356,7 @@ def _capped_relaxations(log: dict) -> dict:
 
 def record() -> None:
     """Every finished, not yet recorded sample into docs/fidelity.json, under a lock (queues share the file)."""
-    with open(RECORDS.with_name(f".{RECORDS.name}.lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with scaling.records_lock(RECORDS):
         _record_unlocked()
 
 
@@ -390,9 +390,7 @@ def _record_unlocked() -> None:
                 entry["samples"][str(index)] = rec
                 print(f"recorded {entry_key}/{index:03d}: φ {rec['packing_fraction']:.5f} "
                       f"φ_J {rec['jamming_packing_fraction']} MD steps {rec['md_steps']:.3g}")
-    tmp = RECORDS.with_name(f".{RECORDS.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    os.replace(tmp, RECORDS)
+    scaling.save_records(RECORDS, data)
 
 
 def record_probe(name: str, path: Path, source: str, command: str) -> dict:
@@ -404,16 +402,13 @@ def record_probe(name: str, path: Path, source: str, command: str) -> dict:
     packing = Packing.load(path)
     summary, settings = packing.metadata["compression"], packing.metadata["settings"]
     parts = scaling.sample_contributions(packing, scaling.analysis_parameters(len(packing.radii)))
-    with open(RECORDS.with_name(f".{RECORDS.name}.lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with scaling.records_lock(RECORDS):
         data = json.loads(RECORDS.read_text()) if RECORDS.exists() else {"version": 1, "cells": {}}
         rec = {"source": source, "command": command, "n": len(packing.radii), "compress": settings, "file": str(path),
                **scaling.summary_numbers(summary, parts["vp"]["mean"]), **parts,
                **log_summaries(path, settings["jamming_pressure"])}
         data.setdefault("probes", {})[name] = rec
-        tmp = RECORDS.with_name(f".{RECORDS.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(data, indent=1) + "\n")
-        os.replace(tmp, RECORDS)
+        scaling.save_records(RECORDS, data)
     return rec
 
 

@@ -16,20 +16,12 @@ import argparse
 import time
 from pathlib import Path
 
-import h5py
-
 
 def branch(source, target, viscous_damping: float) -> Path:
     """``target``: the checkpoint ``source`` with its global damping rate (1/time) set to ``viscous_damping``."""
-    from jamstress.errors import JamstressError
-    from jamstress.protocols import CompressSettings, branch_checkpoint, settings_from
+    from jamstress.protocols import branch_checkpoint
 
-    if not Path(source).is_file():
-        raise JamstressError(f"{source}: no checkpoint there")
-    with h5py.File(source, "r") as f:
-        settings = CompressSettings.model_validate_json(f["protocol"].attrs["settings"])
-    return branch_checkpoint(source, target, settings_from(**{**settings.model_dump(),
-                                                              "viscous_damping": viscous_damping}))
+    return branch_checkpoint(source, target, viscous_damping=viscous_damping)
 
 
 def main(argv=None) -> int:
@@ -61,9 +53,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from jamstress.interrupts import Interrupted
-
     from jamstress.errors import JamstressError
+    from jamstress.interrupts import Interrupted
 
     try:
         raise SystemExit(main())

@@ -270,5 +270,5 @@ def test_a_branch_refuses_a_checkpoint_past_jamming(tmp_path):
     part = js.Compressor(start, js.HertzMindlin(mu=1.0), settings, checkpoint=tmp_path / "ck.h5")
     assert part.run(stop_after_cycles=whole.summary["jamming"]["cycle"] + 1) is None and part.jammed
     with pytest.raises(js.JamstressError, match="jammed or past its creep_damping switch"):
-        js.protocols.branch_checkpoint(tmp_path / "ck.h5", tmp_path / "b.ckpt.h5", settings)
+        js.protocols.branch_checkpoint(tmp_path / "ck.h5", tmp_path / "b.ckpt.h5", viscous_damping=1.0)
     assert not (tmp_path / "b.ckpt.h5").exists()

@@ -395,11 +395,12 @@ def resume_compress(checkpoint, *, checkpoint_interval: float = 300.0, progress=
     return _run_protocol(backend, ranks, None, checkpoint, checkpoint, checkpoint_interval, progress)
 
 
-def branch_checkpoint(source, target, settings: CompressSettings) -> Path:
-    """Copy the compress checkpoint ``source`` (state, cycle, RNG, log) to ``target`` with ``settings`` in place of
-    its own and the engine's global damping at ``settings.viscous_damping``; ``resume_compress(target)`` runs the
-    branch on. The source must be unjammed and its damping never changed by ``creep_damping``, so that its engine's
-    rate is its settings' and the branch's is the new settings'. Written to a temp file, then renamed."""
+def branch_checkpoint(source, target, **changes) -> Path:
+    """Copy the compress checkpoint ``source`` (state, cycle, RNG, log) to ``target`` with its settings changed by
+    ``changes`` (CompressSettings fields, validated: a bad value is a one-line JamstressError) and the engine's
+    global damping at the new ``viscous_damping``; ``resume_compress(target)`` runs the branch on. The source must
+    be unjammed and its damping never changed by ``creep_damping``, so that its engine's rate is its settings' and
+    the branch's is the new settings'. Written to a temp file, then renamed."""
     import json
     import os
     import shutil
@@ -413,8 +414,10 @@ def branch_checkpoint(source, target, settings: CompressSettings) -> Path:
         if "protocol" not in f or f["protocol"].attrs.get("run") != "compress":
             raise JamstressError(f"{source}: not a compress checkpoint")
         state = json.loads(f["protocol"].attrs["state"])
+        own = CompressSettings.model_validate_json(f["protocol"].attrs["settings"])
     if state["jammed"] or state.get("creep"):
         raise JamstressError(f"{source}: jammed or past its creep_damping switch already; branch it before")
+    settings = settings_from(**{**own.model_dump(), **changes})
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
     shutil.copyfile(source, tmp)
